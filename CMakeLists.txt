@@ -1,0 +1,33 @@
+cmake_minimum_required(VERSION 3.18)
+project(pesph_engine LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+find_package(nanobind CONFIG REQUIRED)
+
+# One extension module holds every scheme: the formulation, kernel, viscosity and conduction are
+# runtime enums dispatched to explicit template instantiations (see cpp/src/dispatch.cpp).
+nanobind_add_module(_engine NB_STATIC
+  cpp/src/bindings.cpp
+  cpp/src/engine.cpp
+  cpp/src/tree.cpp
+  cpp/src/density.cpp
+  cpp/src/force.cpp
+  cpp/src/timestep.cpp
+)
+target_include_directories(_engine PRIVATE cpp/include)
+target_link_libraries(_engine PRIVATE OpenMP::OpenMP_CXX)
+# -O3 with the portable x86-64-v2 baseline (SSE4.2); -march=native would make wheels machine-specific.
+target_compile_options(_engine PRIVATE -O3 -fno-math-errno -Wall -Wextra -Wno-unused-parameter)
+
+install(TARGETS _engine LIBRARY DESTINATION pesph)
