@@ -122,6 +122,6 @@ def test_short_steps_keep_relative_accuracy():
     tab = TimeIntegrationFactors(SEED)
     for a0 in (0.0123, 0.5, 0.999):
         a1 = a0 * (1 + 1e-6)
-        ref = integrate.quad(lambda a: 1.0 / (a**2 * SEED.H(a)), a0, a1, epsrel=1e-14, epsabs=0)[0]
+        ref = integrate.quad(lambda a: 1.0 / (a**2 * SEED.H(a)), a0, a1, epsrel=1e-13, epsabs=0)[0]
         assert tab.gravkick(a0, a1) == pytest.approx(ref, rel=1e-12)
         assert tab.gravkick(a1, a0) == pytest.approx(-ref, rel=1e-12)
