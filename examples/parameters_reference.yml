@@ -1,0 +1,77 @@
+# pesph parameter reference: every parameter, with its default and meaning.
+#
+# Run with:  pesph run PARAMS.yml [--output DIR] [--threads N] [--preset NAME]
+# Precedence: section defaults < Hydro.preset < the values in this file.
+# Unknown sections or keys are errors (the message names the closest valid key).
+# Parameters marked REQUIRED have no default. The fully resolved set is written to
+# <output>/used_parameters.yml and into every snapshot.
+
+Units:
+  UnitLength_in_cm: 3.085678e+21        # length unit in cm (default 1 kpc)
+  UnitMass_in_g: 1.98841e+43            # mass unit in g (default 1e10 Msun)
+  UnitVelocity_in_cm_per_s: 1.0e+5      # velocity unit in cm/s (default 1 km/s); time unit = length/velocity (0.9778 Gyr)
+
+Hydro:
+  preset: null                # named scheme applied first: desph | pesph | pesph-cd10-ac (seed Table 1); null for none
+  formulation: pressure-entropy   # density-entropy (DESPH, Springel & Hernquist 2002) | pressure-entropy (PESPH, Hopkins 2013)
+  gamma: 1.6666666666666667   # adiabatic index
+  density_contrast_limit: 100.0   # PESPH clamp of x_i/x_j in the grad-h term
+
+Kernel:
+  name: quintic               # cubic | quintic | wendland-c2 | wendland-c4
+  n_ngb: 128                  # effective neighbour number N = (4 pi/3) H^3 sum_j W_ij (>= 8)
+  n_ngb_tolerance: 0.5        # allowed |N - n_ngb| in the smoothing-length iteration
+  h_min: 0.0                  # lower bound on the kernel support radius H
+  h_max: null                 # upper bound on H; null for none
+
+Viscosity:
+  scheme: mm97                # constant | mm97 (Morris & Monaghan 1997) | cd10 (Cullen & Dehnen 2010)
+  alpha: 1.0                  # alpha of the constant scheme
+  balsara: true               # multiply the viscosity by the mean Balsara (1995) factor
+  alpha_min: 0.1              # minimum (and initial) alpha of mm97/cd10
+  alpha_max: 2.0              # maximum alpha of mm97/cd10 (the seed's cd10 runs use 1.5)
+  decay_length: 3.73          # l of the decay time: tau = H/(2 l c) for mm97 (seed eq. 14), tau = H/(l v_sig) for cd10 (seed eq. 21)
+  source: 2.0                 # S_0 of the mm97 source term (seed eq. 15)
+  cd10_convergent_only: false # cd10 only: alpha grows only where div v < 0 (seed section 2.3, cosmological runs)
+
+Conduction:
+  enabled: false              # switch artificial conduction on (seed eq. 22)
+  alpha_cond: 0.25            # conduction coefficient alpha_cond
+
+TimeIntegration:
+  time_begin: 0.0             # start time (internal units)
+  time_end: 0.01              # REQUIRED: end time (internal units), > time_begin
+  courant: 0.15               # Courant factor C: dt = 2 C H / v_sig (0 < C <= 1)
+  eta_acc: 0.025              # acceleration criterion dt = sqrt(2 eta H / |a|)
+  dt_max: null                # largest step; null for time_end - time_begin
+  dt_min: 0.0                 # smallest step (a run stops with an error below it)
+  limiter: true               # Durier & Dalla Vecchia (2012) time-step limiter
+  limiter_bins: 2             # max time-bin difference to a neighbour (2: f_step = 4)
+
+InitialConditions:
+  file: ics.hdf5              # REQUIRED: HDF5 IC file (GADGET/SWIFT layout); relative paths are relative to this parameter file
+  periodic: false             # periodic box spanning [0, box_size)
+  box_size: null              # box edge lengths: one number for a cube, or [Lx, Ly, Lz]; null: the file's Header/BoxSize
+  h_guess: null               # initial guess of H for every particle; null: the file's SmoothingLength, else a tree estimate
+
+Snapshots:
+  basename: snapshot          # file name prefix: <basename>_NNNN.hdf5
+  subdir: ""                  # directory for snapshots, relative to the output directory
+  delta_time: null            # interval between snapshots from time_first (null: only the final snapshot)
+  time_first: null            # time of the first snapshot; null: time_begin
+  times: null                 # explicit list of output times, e.g. [0.001, 0.005] (instead of delta_time)
+  fields: null                # PartType0 datasets to write, e.g. [Coordinates, Density]; null for all
+  mean_molecular_weight: 0.588   # mu used for the Temperature field (0.588: fully ionised primordial gas, X = 0.76)
+
+Statistics:
+  every_n_steps: 10           # write a statistics.csv row every N steps
+
+Restarts:
+  enabled: true               # write restart files (on Ctrl-C, periodically and at the end)
+  every_wall_minutes: 60.0    # wall-clock minutes between periodic restart dumps; 0 for none
+
+Tree:
+  leaf_size: 16               # particles per tree leaf / active group
+
+Runtime:
+  threads: 0                  # OpenMP threads; 0 for the OpenMP default (--threads overrides)

@@ -1,0 +1,93 @@
+"""Translation of a resolved :class:`~pesph.config.Config` into ``pesph._engine.EngineParams``.
+
+Attribute names follow ``docs/engine-api.md``. The extension is imported lazily so that the
+configuration system works (and can be tested) without the compiled engine.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+from pesph.config.loader import Config
+
+
+def engine_param_values(config: Config, box_size: Sequence[float] | None = None) -> dict[str, Any]:
+    """The EngineParams attribute values for ``config``, as a plain dict.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration.
+    box_size
+        Box edge lengths to use when ``InitialConditions.box_size`` is null (taken from the IC
+        file's header by the driver).
+    """
+    hydro, kern, visc = config.Hydro, config.Kernel, config.Viscosity
+    cond, ti, ic = config.Conduction, config.TimeIntegration, config.InitialConditions
+    box = ic.box_size if ic.box_size is not None else box_size
+    values = {
+        "formulation": hydro.formulation,
+        "gamma": hydro.gamma,
+        "density_contrast_limit": hydro.density_contrast_limit,
+        "kernel": kern.name,
+        "n_ngb": float(kern.n_ngb),
+        "n_ngb_tolerance": kern.n_ngb_tolerance,
+        "h_min": kern.h_min,
+        "h_max": math.inf if kern.h_max is None else kern.h_max,
+        "viscosity": visc.scheme,
+        "alpha": visc.alpha,
+        "balsara": visc.balsara,
+        "alpha_min": visc.alpha_min,
+        "alpha_max": visc.alpha_max,
+        "visc_decay_length": visc.decay_length,
+        "visc_source": visc.source,
+        "cd10_convergent_only": visc.cd10_convergent_only,
+        "conduction": cond.enabled,
+        "alpha_cond": cond.alpha_cond,
+        "courant": ti.courant,
+        "eta_acc": ti.eta_acc,
+        "dt_max": (ti.time_end - ti.time_begin) if ti.dt_max is None else ti.dt_max,
+        "dt_min": ti.dt_min,
+        "limiter": ti.limiter,
+        "limiter_bins": ti.limiter_bins,
+        "periodic": ic.periodic,
+        "time_begin": ti.time_begin,
+        "time_end": ti.time_end,
+        "leaf_size": config.Tree.leaf_size,
+    }
+    if box is not None:
+        values["box_size"] = [float(x) for x in box]
+    return values
+
+
+def to_engine_params(config: Config, box_size: Sequence[float] | None = None):
+    """Fill a ``pesph._engine.EngineParams`` from a resolved configuration.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration.
+    box_size
+        Fallback box size (see :func:`engine_param_values`).
+
+    Returns
+    -------
+    pesph._engine.EngineParams
+
+    Raises
+    ------
+    ImportError
+        If the compiled engine is not built.
+    AttributeError
+        If the engine lacks one of the documented attributes (an API mismatch, a bug).
+    """
+    from pesph import _engine
+
+    params = _engine.EngineParams()
+    for name, value in engine_param_values(config, box_size).items():
+        if not hasattr(params, name):
+            raise AttributeError(f"pesph._engine.EngineParams has no attribute {name!r} "
+                                 "(docs/engine-api.md and the engine disagree)")
+        setattr(params, name, value)
+    return params

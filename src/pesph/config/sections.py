@@ -1,0 +1,225 @@
+"""The parameter-file sections, one validated dataclass each.
+
+Defaults equal the engine defaults of ``docs/engine-api.md`` (which are the seed's PESPH choices:
+pressure-entropy, quintic kernel with 128 neighbours, Morris & Monaghan viscosity, limiter on).
+Each class may define ``_check()``, returning ``(key, problem)`` pairs for constraints that
+involve several fields of the section; constraints across sections live in
+:mod:`pesph.config.loader`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pesph.config.fields import REQUIRED, param
+
+KPC_IN_CM = 3.085678e21
+MSUN_IN_G = 1.98841e33
+
+
+@dataclass
+class Units:
+    """Internal unit system, as cgs values (GADGET names). Defaults: kpc, 1e10 Msun, km/s."""
+
+    UnitLength_in_cm: float = param(KPC_IN_CM, "length unit in cm (default 1 kpc)", gt=0)
+    UnitMass_in_g: float = param(1e10 * MSUN_IN_G, "mass unit in g (default 1e10 Msun)", gt=0)
+    UnitVelocity_in_cm_per_s: float = param(1e5, "velocity unit in cm/s (default 1 km/s)", gt=0)
+
+    @property
+    def UnitTime_in_s(self) -> float:
+        """Time unit implied by length and velocity (0.9778 Gyr for the defaults)."""
+        return self.UnitLength_in_cm / self.UnitVelocity_in_cm_per_s
+
+    @property
+    def UnitDensity_in_cgs(self) -> float:
+        """Density unit in g/cm^3."""
+        return self.UnitMass_in_g / self.UnitLength_in_cm**3
+
+    @property
+    def UnitEnergy_in_cgs(self) -> float:
+        """Energy unit in erg."""
+        return self.UnitMass_in_g * self.UnitVelocity_in_cm_per_s**2
+
+
+FORMULATIONS = ("density-entropy", "pressure-entropy")
+KERNELS = ("cubic", "quintic", "wendland-c2", "wendland-c4")
+VISCOSITIES = ("constant", "mm97", "cd10")
+
+
+@dataclass
+class Hydro:
+    """SPH formulation (seed section 2.1)."""
+
+    preset: str | None = param(None, "named scheme applied before the explicit values "
+                                     "(desph, pesph, pesph-cd10-ac); null for none")
+    formulation: str = param("pressure-entropy", "density-entropy (DESPH) or pressure-entropy "
+                                                 "(PESPH, Hopkins 2013)", choices=FORMULATIONS)
+    gamma: float = param(5.0 / 3.0, "adiabatic index", gt=1.0)
+    density_contrast_limit: float = param(100.0, "PESPH clamp of x_i/x_j in the grad-h term",
+                                          ge=1.0)
+
+
+@dataclass
+class Kernel:
+    """Smoothing kernel and neighbour number."""
+
+    name: str = param("quintic", "kernel: cubic, quintic, wendland-c2 or wendland-c4",
+                      choices=KERNELS)
+    n_ngb: float = param(128.0, "effective neighbour number N = (4 pi/3) H^3 sum_j W_ij", ge=8)
+    n_ngb_tolerance: float = param(0.5, "allowed |N - n_ngb| in the smoothing-length iteration",
+                                   gt=0)
+    h_min: float = param(0.0, "lower bound on the kernel support radius H", ge=0)
+    h_max: float | None = param(None, "upper bound on H; null for none", gt=0)
+
+    def _check(self):
+        if self.h_max is not None and self.h_max <= self.h_min:
+            yield "h_max", f"must be > h_min ({self.h_min}), got {self.h_max}"
+
+
+@dataclass
+class Viscosity:
+    """Artificial viscosity (seed section 2.3)."""
+
+    scheme: str = param("mm97", "constant, mm97 (Morris & Monaghan 1997) or cd10 "
+                                "(Cullen & Dehnen 2010)", choices=VISCOSITIES)
+    alpha: float = param(1.0, "alpha of the constant scheme", ge=0)
+    balsara: bool = param(True, "multiply the viscosity by the mean Balsara (1995) factor")
+    alpha_min: float = param(0.1, "minimum (and initial) alpha of mm97/cd10", ge=0)
+    alpha_max: float = param(2.0, "maximum alpha of mm97/cd10", gt=0)
+    decay_length: float = param(3.73, "l of the decay time: tau = H/(2 l c) for mm97 (seed "
+                                      "eq. 14), tau = H/(l v_sig) for cd10 (seed eq. 21)", gt=0)
+    source: float = param(2.0, "S_0 of the mm97 source term (seed eq. 15)", ge=0)
+    cd10_convergent_only: bool = param(False, "cd10: alpha grows only where div v < 0 (seed "
+                                              "section 2.3, used in cosmological runs)")
+
+    def _check(self):
+        if self.alpha_min > self.alpha_max:
+            yield "alpha_min", f"must be <= alpha_max ({self.alpha_max}), got {self.alpha_min}"
+        if self.cd10_convergent_only and self.scheme != "cd10":
+            yield "cd10_convergent_only", f"only applies to scheme cd10, not {self.scheme}"
+
+
+@dataclass
+class Conduction:
+    """Artificial conduction (seed eq. 22, Read & Hayfield 2012)."""
+
+    enabled: bool = param(False, "switch artificial conduction on")
+    alpha_cond: float = param(0.25, "conduction coefficient alpha_cond", ge=0)
+
+
+@dataclass
+class TimeIntegration:
+    """Time interval and time-step criteria (seed section 2.5)."""
+
+    time_begin: float = param(0.0, "start time (internal units)")
+    time_end: float = param(REQUIRED, "end time (internal units)")
+    courant: float = param(0.15, "Courant factor C: dt = 2 C H / v_sig", gt=0, le=1)
+    eta_acc: float = param(0.025, "acceleration criterion dt = sqrt(2 eta H / |a|)", gt=0)
+    dt_max: float | None = param(None, "largest step; null for time_end - time_begin", gt=0)
+    dt_min: float = param(0.0, "smallest step (a run stops with an error below it)", ge=0)
+    limiter: bool = param(True, "Durier & Dalla Vecchia (2012) time-step limiter")
+    limiter_bins: int = param(2, "max time-bin difference to a neighbour (2: f_step = 4)", ge=1)
+
+    def _check(self):
+        if self.time_end is not None and not self.time_end > self.time_begin:
+            yield "time_end", f"must be > time_begin ({self.time_begin}), got {self.time_end}"
+        if self.dt_max is not None and self.dt_max < self.dt_min:
+            yield "dt_max", f"must be >= dt_min ({self.dt_min}), got {self.dt_max}"
+
+
+@dataclass
+class InitialConditions:
+    """Initial-condition file and the box it lives in."""
+
+    file: str = param(REQUIRED, "HDF5 IC file (GADGET/SWIFT layout); relative paths are "
+                                "relative to the parameter file")
+    periodic: bool = param(False, "periodic box spanning [0, box_size)")
+    box_size: list[float] | None = param(None, "box edge lengths (one number for a cube, or "
+                                               "three); null: the file's Header/BoxSize", gt=0,
+                                         length=3)
+    h_guess: float | None = param(None, "initial guess of H for every particle; null: the "
+                                        "file's SmoothingLength, else a tree estimate", gt=0)
+
+
+@dataclass
+class Snapshots:
+    """Snapshot schedule and content."""
+
+    basename: str = param("snapshot", "file name prefix: <basename>_NNNN.hdf5")
+    subdir: str = param("", "directory for snapshots, relative to the output directory")
+    delta_time: float | None = param(None, "interval between snapshots from time_first", gt=0)
+    time_first: float | None = param(None, "time of the first snapshot; null: time_begin")
+    times: list[float] | None = param(None, "explicit list of output times (instead of "
+                                            "delta_time)")
+    fields: list[str] | None = param(None, "PartType0 datasets to write; null for all")
+    mean_molecular_weight: float = param(0.588, "mu used for the Temperature field (0.588: "
+                                                "fully ionised primordial gas, X = 0.76)", gt=0)
+
+    def _check(self):
+        if self.delta_time is not None and self.times is not None:
+            yield "times", "give either delta_time or times, not both"
+        if self.times is not None and sorted(self.times) != self.times:
+            yield "times", "must be in increasing order"
+
+
+@dataclass
+class Statistics:
+    """Conservation diagnostics written to statistics.csv."""
+
+    every_n_steps: int = param(10, "write a statistics.csv row every N steps", ge=1)
+
+
+@dataclass
+class Restarts:
+    """Restart files (restart/restart.hdf5 in the output directory)."""
+
+    enabled: bool = param(True, "write restart files (on Ctrl-C, periodically and at the end)")
+    every_wall_minutes: float = param(60.0, "wall-clock minutes between periodic restart "
+                                            "dumps; 0 for none", ge=0)
+
+
+@dataclass
+class Tree:
+    """Neighbour tree."""
+
+    leaf_size: int = param(16, "particles per tree leaf / active group", ge=1)
+
+
+@dataclass
+class Runtime:
+    """Execution settings."""
+
+    threads: int = param(0, "OpenMP threads; 0 for the OpenMP default", ge=0)
+
+
+SECTIONS: dict[str, type] = {
+    "Units": Units,
+    "Hydro": Hydro,
+    "Kernel": Kernel,
+    "Viscosity": Viscosity,
+    "Conduction": Conduction,
+    "TimeIntegration": TimeIntegration,
+    "InitialConditions": InitialConditions,
+    "Snapshots": Snapshots,
+    "Statistics": Statistics,
+    "Restarts": Restarts,
+    "Tree": Tree,
+    "Runtime": Runtime,
+}
+"""Registered sections by YAML name; other modules add theirs with ``register_section``."""
+
+
+def register_section(name: str, cls: type) -> None:
+    """Register a section dataclass (e.g. ``Cooling``) so parameter files may use it.
+
+    Parameters
+    ----------
+    name
+        YAML section name.
+    cls
+        Dataclass whose fields are built with :func:`pesph.config.fields.param`.
+    """
+    existing = SECTIONS.get(name)
+    if existing is not None and existing is not cls:
+        raise ValueError(f"section {name!r} is already registered by {existing.__module__}")
+    SECTIONS[name] = cls

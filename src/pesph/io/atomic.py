@@ -1,0 +1,68 @@
+"""Atomic file creation: write under a temporary name in the same directory, then rename.
+
+A reader (or a crash) therefore sees either the complete new file or none; the rename is atomic
+on POSIX file systems because source and target are in the same directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import Iterator
+
+from pesph.errors import OutputExistsError
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary path to write; move it to ``path`` when the block succeeds.
+
+    Parameters
+    ----------
+    path
+        Final file name.
+    overwrite
+        If False, an existing ``path`` raises :class:`OutputExistsError` (before and after
+        writing, so a file that appeared meanwhile is not clobbered either).
+
+    Notes
+    -----
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if not overwrite and path.exists():
+        raise OutputExistsError(f"{path}: file exists; not overwriting it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        yield tmp
+        _fsync(tmp)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            # link() fails if the target exists, unlike rename(): a no-clobber atomic move.
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                raise OutputExistsError(f"{path}: file exists; not overwriting it") from None
+            except OSError:
+                # File systems without hard links: check-then-rename (small race window).
+                if path.exists():
+                    raise OutputExistsError(f"{path}: file exists; not overwriting it") from None
+                os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _fsync(path: Path) -> None:
+    """Flush a closed file's data to disk so the rename never exposes a truncated file."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        raise RuntimeError(f"{path}: nothing was written to the temporary file") from None
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -1,0 +1,102 @@
+"""Snapshot datasets: names, engine sources and SWIFT-style unit metadata.
+
+Each PartType0 dataset carries the exponents of the internal units (U_L, U_M, U_t, U_T), the
+scale-factor exponent and the conversion factor to cgs, written both in the SWIFT spelling
+('U_L exponent', ...) and in the GADGET/EAGLE spelling ('CGSConversionFactor',
+'aexp-scale-exponent', 'h-scale-exponent') so that yt, pynbody and swiftsimio-style readers find
+what they look for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One snapshot dataset.
+
+    Attributes
+    ----------
+    source
+        Engine array name (``Engine.<source>``), or ``None`` for a derived field.
+    L, M, t, T
+        Exponents of the length, mass, time and temperature units.
+    a
+        Scale-factor exponent of the physical value (comoving -> physical); ``"gamma"`` means
+        -3 gamma (pressure), filled in from the adiabatic index.
+    description
+        Human description (also the SWIFT 'Description' attribute).
+    """
+
+    source: str | None
+    L: float = 0.0
+    M: float = 0.0
+    t: float = 0.0
+    T: float = 0.0
+    a: float | str = 0.0
+    description: str = ""
+
+    def a_exponent(self, gamma: float) -> float:
+        """Scale-factor exponent with the pressure's -3 gamma resolved."""
+        return -3.0 * gamma if self.a == "gamma" else float(self.a)
+
+    def cgs_factor(self, units) -> float:
+        """Conversion factor to cgs for the given :class:`~pesph.config.sections.Units`."""
+        return (units.UnitLength_in_cm ** self.L * units.UnitMass_in_g ** self.M
+                * units.UnitTime_in_s ** self.t)
+
+
+SNAPSHOT_FIELDS: dict[str, FieldSpec] = {
+    "Coordinates": FieldSpec("pos", L=1, a=1, description="Co-moving positions"),
+    "Velocities": FieldSpec("vel", L=1, t=-1, description="Velocities (a = 1: physical)"),
+    "Masses": FieldSpec("mass", M=1, description="Particle masses"),
+    "ParticleIDs": FieldSpec("ids", description="Unique particle identifiers"),
+    "InternalEnergy": FieldSpec("u", L=2, t=-2, a=0,
+                                description="Specific internal energy from the scheme's "
+                                            "thermodynamic density"),
+    "SmoothingLength": FieldSpec("h", L=1, a=1, description="Kernel support radius H "
+                                                             "(W = 0 for r >= H)"),
+    "Density": FieldSpec("density", M=1, L=-3, a=-3, description="Kernel mass density rho"),
+    "PressureDensity": FieldSpec("pressure_density", M=1, L=-3, a=-3,
+                                 description="Entropy-weighted density rhobar (PESPH); equals "
+                                             "rho for DESPH"),
+    "Entropy": FieldSpec("entropy", description="Entropic function A, P = A rho^gamma (units "
+                                                "filled in from gamma)"),
+    "Pressure": FieldSpec("pressure", M=1, L=-1, t=-2, a="gamma",
+                          description="Pressure used by the scheme"),
+    "ViscosityAlpha": FieldSpec("alpha", description="Artificial viscosity coefficient alpha"),
+    "VelocityDivergence": FieldSpec("div_v", t=-1, description="Velocity divergence"),
+    "VelocityCurl": FieldSpec("curl_v", t=-1, description="Velocity curl magnitude"),
+    "Accelerations": FieldSpec("acc", L=1, t=-2, description="Hydrodynamic accelerations"),
+    "EntropyRate": FieldSpec("dAdt", description="dA/dt (viscous heating and conduction)"),
+    "TimeBin": FieldSpec("timebin", description="Time bin of the particle's step"),
+    "NeighbourNumber": FieldSpec("n_eff", description="Effective neighbour number"),
+    "SignalVelocity": FieldSpec("v_sig", L=1, t=-1, description="Maximal signal velocity"),
+    "Temperature": FieldSpec(None, T=1, description="Temperature (gamma - 1) u mu m_p / k_B "
+                                                    "for the run's mean molecular weight"),
+}
+"""Every dataset a snapshot may hold, in writing order."""
+
+
+def entropy_spec(gamma: float) -> FieldSpec:
+    """Units of A = P / rho^gamma: M^(1-gamma) L^(3 gamma - 1) t^-2."""
+    base = SNAPSHOT_FIELDS["Entropy"]
+    return FieldSpec(base.source, L=3 * gamma - 1, M=1 - gamma, t=-2, a=0,
+                     description=base.description.split(" (")[0])
+
+
+def entropy_rate_spec(gamma: float) -> FieldSpec:
+    """Units of dA/dt: those of A per time."""
+    ent = entropy_spec(gamma)
+    return FieldSpec("dAdt", L=ent.L, M=ent.M, t=ent.t - 1, a=0,
+                     description=SNAPSHOT_FIELDS["EntropyRate"].description)
+
+
+def spec_for(name: str, gamma: float) -> FieldSpec:
+    """The FieldSpec of dataset ``name`` with gamma-dependent units resolved."""
+    if name == "Entropy":
+        return entropy_spec(gamma)
+    if name == "EntropyRate":
+        return entropy_rate_spec(gamma)
+    return SNAPSHOT_FIELDS[name]

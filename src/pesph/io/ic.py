@@ -1,0 +1,232 @@
+"""Reading and validating initial conditions in the GADGET/SWIFT HDF5 layout.
+
+Required: ``PartType0/Coordinates``, ``Velocities``, ``InternalEnergy`` and masses (either a
+``Masses`` dataset or ``Header/MassTable[0]``). Optional: ``SmoothingLength`` (kernel support
+radius H), ``ParticleIDs`` (generated as 1..N when absent). Other particle types are ignored
+with a warning (the engine is gas-only). Every problem is a one-line
+:class:`~pesph.errors.InputError` naming the file and the dataset or particle.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import h5py
+import numpy as np
+
+from pesph.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+def _open_hdf5(path: Path, what: str) -> h5py.File:
+    """Open an HDF5 file for reading with one-line errors."""
+    if not path.exists():
+        raise InputError(f"{path}: {what} file not found")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory, not an {what} file")
+    if not h5py.is_hdf5(path):
+        raise InputError(f"{path}: not an HDF5 file (truncated or wrong format?)")
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read HDF5 file: {' '.join(str(exc).split())}") from None
+
+
+def _read(path: Path, group: h5py.Group, name: str, shape_tail: tuple, n: int | None) -> np.ndarray:
+    where = f"{group.name.strip('/')}/{name}"
+    obj = group.get(name)
+    if obj is None:
+        raise InputError(f"{path}: missing dataset {where}")
+    if not isinstance(obj, h5py.Dataset):
+        raise InputError(f"{path}: {where} is not a dataset")
+    try:
+        data = obj[()]
+    except (OSError, RuntimeError) as exc:
+        raise InputError(f"{path}: cannot read {where}: {' '.join(str(exc).split())}") from None
+    data = np.asarray(data)
+    expect_ndim = 1 + len(shape_tail)
+    if data.ndim != expect_ndim or tuple(data.shape[1:]) != shape_tail or \
+            (n is not None and data.shape[0] != n):
+        want = f"({n if n is not None else 'N'}{''.join(', ' + str(s) for s in shape_tail)})"
+        raise InputError(f"{path}: {where} has shape {data.shape}, expected {want}")
+    if not np.issubdtype(data.dtype, np.number):
+        raise InputError(f"{path}: {where} has non-numeric type {data.dtype}")
+    return data
+
+
+def _first_bad(mask: np.ndarray) -> int:
+    rows = mask.reshape(len(mask), -1).any(axis=1)
+    return int(np.flatnonzero(rows)[0])
+
+
+def _check_finite(path: Path, where: str, data: np.ndarray, ids: np.ndarray) -> None:
+    bad = ~np.isfinite(data)
+    if bad.any():
+        i = _first_bad(bad)
+        raise InputError(f"{path}: {where} is not finite (NaN or inf) for particle index {i} "
+                         f"(ID {ids[i]}): {data[i]}")
+
+
+def _check_positive(path: Path, where: str, data: np.ndarray, ids: np.ndarray) -> None:
+    bad = ~(data > 0)
+    if bad.any():
+        i = _first_bad(bad)
+        raise InputError(f"{path}: {where} must be > 0; particle index {i} (ID {ids[i]}) has "
+                         f"{data[i]}")
+
+
+def _header_box(path: Path, f: h5py.File) -> list[float] | None:
+    if "Header" not in f or "BoxSize" not in f["Header"].attrs:
+        return None
+    box = np.asarray(f["Header"].attrs["BoxSize"], dtype=np.float64).reshape(-1)
+    if box.size == 1:
+        box = np.repeat(box, 3)
+    if box.size != 3:
+        raise InputError(f"{path}: Header/BoxSize must have 1 or 3 values, has {box.size}")
+    return [float(b) for b in box] if np.all(box > 0) else None
+
+
+def read_ic(path: str | os.PathLike, periodic: bool = False,
+            box_size: Sequence[float] | float | None = None) -> dict[str, Any]:
+    """Read and validate a gas initial-condition file.
+
+    Parameters
+    ----------
+    path
+        HDF5 file in the GADGET/SWIFT layout.
+    periodic
+        Whether the run is periodic: all particles must then lie in [0, L) per axis
+        (coordinates equal to L are wrapped to 0, as rounding in IC generators produces them).
+    box_size
+        Box edge lengths (scalar or 3 values); None: ``Header/BoxSize``.
+
+    Returns
+    -------
+    dict
+        ``pos`` (N, 3) float64, ``vel`` (N, 3), ``mass`` (N), ``u`` (N), ``h`` (N; zeros when the
+        file has no SmoothingLength), ``ids`` (N) uint64, ``box_size`` (list of 3 or None),
+        ``time`` (Header/Time or 0), ``has_h`` (bool).
+
+    Raises
+    ------
+    InputError
+        On any missing, malformed or unphysical input.
+    """
+    path = Path(path)
+    with _open_hdf5(path, "initial-condition") as f:
+        if "PartType0" not in f:
+            raise InputError(f"{path}: missing group PartType0 (no gas particles)")
+        gas = f["PartType0"]
+        for other in sorted(k for k in f if k.startswith("PartType") and k != "PartType0"):
+            log.warning("%s: ignoring %s (the engine handles gas only)", path, other)
+        pos = _read(path, gas, "Coordinates", (3,), None)
+        n = len(pos)
+        if n == 0:
+            raise InputError(f"{path}: PartType0 holds zero gas particles")
+        if "ParticleIDs" in gas:
+            ids_raw = _read(path, gas, "ParticleIDs", (), n)
+            if not np.issubdtype(ids_raw.dtype, np.integer):
+                raise InputError(f"{path}: PartType0/ParticleIDs must be integers, not "
+                                 f"{ids_raw.dtype}")
+            if np.any(ids_raw < 0):
+                raise InputError(f"{path}: PartType0/ParticleIDs has negative values")
+            ids = ids_raw.astype(np.uint64)
+        else:
+            ids = np.arange(1, n + 1, dtype=np.uint64)
+        vel = _read(path, gas, "Velocities", (3,), n)
+        u = _read(path, gas, "InternalEnergy", (), n)
+        if "Masses" in gas:
+            mass = _read(path, gas, "Masses", (), n)
+        else:
+            table = f["Header"].attrs.get("MassTable") if "Header" in f else None
+            if table is None or len(table) < 1 or not table[0] > 0:
+                raise InputError(f"{path}: missing dataset PartType0/Masses and "
+                                 "Header/MassTable[0] is not > 0")
+            mass = np.full(n, float(table[0]))
+        h = _read(path, gas, "SmoothingLength", (), n) if "SmoothingLength" in gas else None
+        header_box = _header_box(path, f)
+        time = float(f["Header"].attrs.get("Time", 0.0)) if "Header" in f else 0.0
+
+    pos = pos.astype(np.float64)
+    for where, data in (("PartType0/Coordinates", pos), ("PartType0/Velocities", vel),
+                        ("PartType0/Masses", mass), ("PartType0/InternalEnergy", u)):
+        _check_finite(path, where, data, ids)
+    _check_positive(path, "PartType0/Masses", mass, ids)
+    _check_positive(path, "PartType0/InternalEnergy", u, ids)
+    if h is not None:
+        _check_finite(path, "PartType0/SmoothingLength", h, ids)
+        _check_positive(path, "PartType0/SmoothingLength", h, ids)
+    uniq, counts = np.unique(ids, return_counts=True)
+    if len(uniq) != n:
+        dup = uniq[counts > 1][0]
+        raise InputError(f"{path}: PartType0/ParticleIDs are not unique (ID {dup} appears "
+                         f"{counts[counts > 1][0]} times)")
+
+    box = None
+    if box_size is not None:
+        box = [float(b) for b in np.broadcast_to(np.asarray(box_size, dtype=float), (3,))]
+    elif header_box is not None:
+        box = header_box
+    if periodic:
+        if box is None:
+            raise InputError(f"{path}: periodic run but no box size: set "
+                             "InitialConditions.box_size or Header/BoxSize")
+        L = np.asarray(box)
+        pos = np.where(pos == L, 0.0, pos)
+        bad = (pos < 0) | (pos >= L)
+        if bad.any():
+            i = _first_bad(bad)
+            raise InputError(f"{path}: particle index {i} (ID {ids[i]}) at {pos[i].tolist()} "
+                             f"lies outside the periodic box [0, {box})")
+    return {
+        "pos": np.ascontiguousarray(pos, dtype=np.float64),
+        "vel": np.ascontiguousarray(vel, dtype=np.float64),
+        "mass": np.ascontiguousarray(mass, dtype=np.float64),
+        "u": np.ascontiguousarray(u, dtype=np.float64),
+        "h": np.zeros(n) if h is None else np.ascontiguousarray(h, dtype=np.float64),
+        "ids": ids,
+        "box_size": box,
+        "time": time,
+        "has_h": h is not None,
+    }
+
+
+def write_ic(path: str | os.PathLike, pos: np.ndarray, vel: np.ndarray, mass: np.ndarray,
+             u: np.ndarray, box_size=None, h: np.ndarray | None = None,
+             ids: np.ndarray | None = None, units=None, overwrite: bool = False) -> None:
+    """Write a gas-only IC file in the same layout (a snapshot at Time 0).
+
+    Parameters
+    ----------
+    path
+        Output file.
+    pos, vel, mass, u
+        (N, 3), (N, 3), (N), (N) arrays in internal units.
+    box_size
+        Box edge lengths or None.
+    h
+        Optional initial kernel support radii.
+    ids
+        Optional IDs (default 1..N).
+    units
+        :class:`~pesph.config.sections.Units` (default kpc, 1e10 Msun, km/s).
+    overwrite
+        Replace an existing file.
+    """
+    from pesph.io.snapshot import write_snapshot
+
+    n = len(pos)
+    parts = {"Coordinates": np.asarray(pos, dtype=np.float64),
+             "Velocities": np.asarray(vel, dtype=np.float64),
+             "Masses": np.broadcast_to(np.asarray(mass, dtype=np.float64), (n,)).copy(),
+             "ParticleIDs": np.arange(1, n + 1, dtype=np.uint64) if ids is None
+             else np.asarray(ids, dtype=np.uint64),
+             "InternalEnergy": np.broadcast_to(np.asarray(u, dtype=np.float64), (n,)).copy()}
+    if h is not None:
+        parts["SmoothingLength"] = np.broadcast_to(np.asarray(h, dtype=np.float64), (n,)).copy()
+    write_snapshot(path, parts, {"Time": 0.0, "BoxSize": box_size}, None, units,
+                   overwrite=overwrite)
