@@ -1,0 +1,209 @@
+"""Particle-mesh (PM) long-range gravity for periodic boxes (the long-range half of TreePM).
+
+Follows the TreePM split of Springel (2005, MNRAS 364, 1105, GADGET-2 paper, section 2.2,
+eqs. 19-21), after Bagla (2002): in Fourier space the long-range potential is
+
+    phi_long(k) = -4 pi G rho(k) / k^2 * exp(-k^2 r_s^2),          (Springel 2005 eq. 19)
+
+and the short-range remainder, left to the tree, has the pair factor
+erfc(r / 2 r_s) + (r / (r_s sqrt(pi))) exp(-r^2 / 4 r_s^2). By default r_s = 1.25 mesh cells
+(GADGET-2's ASMTH).
+
+Mesh pipeline (all comoving; units follow the inputs, G defaults to kpc (km/s)^2 / 1e10 Msun):
+1. Cloud-in-cell (CIC) mass assignment (Hockney & Eastwood 1981, sec. 5-3), vectorised with
+   ``np.bincount`` over the 8 corner cells; density = mass / cell volume.
+2. Real FFT (``scipy.fft.rfftn`` with ``workers`` threads).
+3. Green's function -4 pi G / k^2 with the Gaussian split factor exp(-k^2 r_s^2). The CIC window
+   of one assignment is W(k) = prod_i sinc^2(k_i Delta / 2) (sinc x = sin x / x); because the force
+   is CIC-interpolated back, the window enters twice, so the Green's function is divided by
+   W(k)^2 = prod_{i=x,y,z} sinc^4(k_i Delta / 2) (as in GADGET-2; no aliasing correction).
+   The k = 0 mode is set to zero (the mean density does not source peculiar forces).
+4. Acceleration g = -grad phi, either spectrally (``gradient="ik"``: g(k) = -i k phi(k), with the
+   Nyquist component of k set to 0 so that the derivative stays real and antisymmetric), or by the
+   4-point finite difference on the mesh (``gradient="fd4"``, GADGET-2's choice):
+   dphi/dx_i = [8 (phi_{i+1} - phi_{i-1}) - (phi_{i+2} - phi_{i-2})] / (12 Delta).
+5. CIC interpolation of g back to the particles (same kernel as the assignment, so the self-force of
+   a particle vanishes and the total momentum is conserved to rounding).
+
+The result is the comoving peculiar acceleration -grad_x phi for the comoving density contrast;
+in comoving integration the engine multiplies by its own a-factors (physics-notes sec. 7:
+dw/dt = -grad_x phi_c / a, with the gravity kick factor int da / (a^2 H) already absorbing them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.fft
+
+from .background import G_INTERNAL
+
+
+def _cic_weights(pos, n_mesh, box_size):
+    """Lower corner index (N,3) and the fractional offsets (N,3) of the CIC kernel.
+
+    Mesh nodes sit at x_j = j * Delta, j = 0 .. n-1 (periodic); a particle contributes to the 8 nodes
+    of the cell containing it with weights prod_i (1 - |x_i - x_j,i| / Delta).
+    """
+    cell = box_size / n_mesh
+    s = np.asarray(pos, dtype=float) / cell
+    s = np.mod(s, n_mesh)
+    i0 = np.floor(s).astype(np.int64)
+    d = s - i0
+    i0 %= n_mesh  # guard s == n_mesh after rounding
+    return i0, d
+
+
+def _corners(i0, d, n):
+    """Yield (flat index, weight) for the 8 CIC corners."""
+    for ox in (0, 1):
+        wx = d[:, 0] if ox else 1.0 - d[:, 0]
+        ix = (i0[:, 0] + ox) % n
+        for oy in (0, 1):
+            wy = d[:, 1] if oy else 1.0 - d[:, 1]
+            iy = (i0[:, 1] + oy) % n
+            for oz in (0, 1):
+                wz = d[:, 2] if oz else 1.0 - d[:, 2]
+                iz = (i0[:, 2] + oz) % n
+                yield (ix * n + iy) * n + iz, wx * wy * wz
+
+
+def cic_assign(pos, mass, n_mesh: int, box_size: float):
+    """CIC density on a periodic n_mesh^3 mesh (mass per unit comoving volume).
+
+    Parameters
+    ----------
+    pos : (N, 3) array
+        Comoving positions (any real values; wrapped into [0, box_size)).
+    mass : float or (N,) array
+        Particle masses.
+    """
+    n = int(n_mesh)
+    i0, d = _cic_weights(pos, n, box_size)
+    m = np.broadcast_to(np.asarray(mass, dtype=float), (len(i0),))
+    rho = np.zeros(n**3)
+    for idx, w in _corners(i0, d, n):
+        rho += np.bincount(idx, weights=w * m, minlength=n**3)
+    return rho.reshape(n, n, n) / (box_size / n) ** 3
+
+
+def cic_interpolate(field, pos, box_size: float):
+    """CIC interpolation of a periodic mesh field (shape (n,n,n) or (c,n,n,n)) to positions."""
+    field = np.asarray(field)
+    scalar = field.ndim == 3
+    f = field.reshape(1 if scalar else field.shape[0], -1)
+    n = field.shape[-1]
+    i0, d = _cic_weights(pos, n, box_size)
+    out = np.zeros((f.shape[0], len(i0)))
+    for idx, w in _corners(i0, d, n):
+        out += f[:, idx] * w
+    return out[0] if scalar else out.T
+
+
+def mesh_wavenumbers(n_mesh: int, box_size: float):
+    """Angular wavenumbers (kx, ky, kz_rfft) broadcastable to the rfftn output shape."""
+    k = 2.0 * math.pi * scipy.fft.fftfreq(n_mesh, d=box_size / n_mesh)
+    kz = 2.0 * math.pi * scipy.fft.rfftfreq(n_mesh, d=box_size / n_mesh)
+    return k[:, None, None], k[None, :, None], kz[None, None, :]
+
+
+def cic_window(n_mesh: int):
+    """CIC assignment window W(k) = prod_i sinc^2(k_i Delta/2) on the rfftn grid."""
+    m = scipy.fft.fftfreq(n_mesh)  # k_i Delta / (2 pi)
+    mz = scipy.fft.rfftfreq(n_mesh)
+    # np.sinc(x) = sin(pi x)/(pi x), and k_i Delta/2 = pi m_i.
+    return (np.sinc(m)[:, None, None] * np.sinc(m)[None, :, None] * np.sinc(mz)[None, None, :]) ** 2
+
+
+class PMSolver:
+    """Periodic particle-mesh solver for the long-range TreePM force (Springel 2005 sec. 2.2).
+
+    Parameters
+    ----------
+    n_mesh : int
+        Mesh cells per dimension.
+    box_size : float
+        Comoving box side (kpc/h in the h-scaled system).
+    G : float
+        Gravitational constant in the caller's units [kpc (km/s)^2 / 1e10 Msun].
+    r_s_cells : float or None
+        Split scale r_s in mesh cells [1.25]; None or 0 gives the plain (unsplit) PM force.
+    gradient : {"fd4", "ik"}
+        Differencing of the potential (see module docstring).
+    deconvolve : bool
+        Divide by prod sinc^4 (CIC assignment plus interpolation windows).
+    workers : int
+        Threads for scipy.fft.
+    """
+
+    def __init__(self, n_mesh: int, box_size: float, G: float = G_INTERNAL, r_s_cells: float | None = 1.25,
+                 gradient: str = "fd4", deconvolve: bool = True, workers: int = 1):
+        if gradient not in ("fd4", "ik"):
+            raise ValueError("gradient must be 'fd4' or 'ik'")
+        self.n, self.L, self.G = int(n_mesh), float(box_size), float(G)
+        self.cell = self.L / self.n
+        self.r_s = (r_s_cells or 0.0) * self.cell
+        self.gradient, self.workers = gradient, int(workers)
+        kx, ky, kz = mesh_wavenumbers(self.n, self.L)
+        k2 = kx**2 + ky**2 + kz**2
+        k2[0, 0, 0] = 1.0
+        green = -4.0 * math.pi * self.G / k2 * np.exp(-k2 * self.r_s**2)
+        if deconvolve:
+            green = green / cic_window(self.n) ** 2
+        green[0, 0, 0] = 0.0
+        self.green = green
+        nyq = self.n // 2 if self.n % 2 == 0 else None
+        self._kd = []  # derivative wavenumbers, Nyquist zeroed (real, antisymmetric derivative)
+        for ax, kk in enumerate((kx, ky, kz)):
+            kk = kk.copy()
+            if nyq is not None:
+                sl = [slice(None)] * 3
+                sl[ax] = nyq
+                kk[tuple(sl)] = 0.0
+            self._kd.append(kk)
+
+    def potential_mesh_from_density(self, rho):
+        """Long-range potential on the mesh from a mesh density (mass per volume), comoving."""
+        rho_k = scipy.fft.rfftn(rho, workers=self.workers)
+        return scipy.fft.irfftn(rho_k * self.green, s=rho.shape, workers=self.workers)
+
+    def acceleration_mesh_from_density(self, rho):
+        """Mesh acceleration -grad phi_long, shape (3, n, n, n), and the potential mesh."""
+        rho_k = scipy.fft.rfftn(rho, workers=self.workers)
+        phi_k = rho_k * self.green
+        phi = scipy.fft.irfftn(phi_k, s=rho.shape, workers=self.workers)
+        if self.gradient == "ik":
+            acc = np.stack([scipy.fft.irfftn(-1j * kd * phi_k, s=rho.shape, workers=self.workers)
+                            for kd in self._kd])
+        else:
+            acc = np.stack([-(8.0 * (np.roll(phi, -1, ax) - np.roll(phi, 1, ax))
+                              - (np.roll(phi, -2, ax) - np.roll(phi, 2, ax))) / (12.0 * self.cell)
+                            for ax in range(3)])
+        return acc, phi
+
+    def accelerations(self, pos, mass, return_potential: bool = False):
+        """Long-range comoving accelerations -grad phi_long at the particles, shape (N, 3).
+
+        With ``return_potential`` also the CIC-interpolated long-range potential at the particles
+        (which includes the particle's own smoothed self-potential, as in GADGET).
+        """
+        rho = cic_assign(pos, mass, self.n, self.L)
+        acc_mesh, phi = self.acceleration_mesh_from_density(rho)
+        acc = cic_interpolate(acc_mesh, pos, self.L)
+        if return_potential:
+            return acc, cic_interpolate(phi, pos, self.L)
+        return acc
+
+
+def long_range_point_force(r, M, r_s, G: float = G_INTERNAL):
+    """Magnitude of the long-range force per unit mass of an isolated point mass (attractive).
+
+    F(r) = G M / r^2 [erf(r / 2 r_s) - r / (r_s sqrt(pi)) exp(-r^2 / 4 r_s^2)]: the complement of
+    the short-range factor of Springel (2005) eq. 21, i.e. the force of the potential
+    -G M erf(r / 2 r_s) / r (eq. 20).
+    """
+    from scipy.special import erf
+
+    r = np.asarray(r, dtype=float)
+    return G * M / r**2 * (erf(r / (2 * r_s)) - r / (r_s * math.sqrt(math.pi)) * np.exp(-(r**2) / (4 * r_s**2)))
