@@ -1,0 +1,98 @@
+// SPH smoothing kernels in the support-radius convention W(r, H) = sigma / H^3 * w(q), q = r / H,
+// W = 0 for q >= 1 (GADGET's Hsml is H). 3D normalisations sigma make int W dV = 1.
+//
+// - Cubic M4 B-spline (Monaghan & Lattanzio 1985), sigma = 8/pi: DESPH's kernel (seed §2.2, N = 32).
+// - Quintic M6 B-spline (Schoenberg 1946; Price 2012 eq. 19 rescaled to unit support),
+//   sigma = 2187/(40 pi): PESPH's kernel (seed §2.2, N = 128; Hopkins 2013).
+// - Wendland C2 and C4 (Wendland 1995; Dehnen & Aly 2012 Table 1), sigma = 21/(2 pi), 495/(32 pi).
+//
+// Each kernel is a struct of static inline functions so the hot loops are templates over it
+// and inline fully; `KernelType` selects one at run time (see dispatch in density.cpp/force.cpp).
+#pragma once
+#include <cmath>
+#include <string>
+#include <stdexcept>
+
+namespace pesph::kernels {
+
+constexpr double pi = 3.14159265358979323846;
+
+enum class KernelType { cubic, quintic, wendland_c2, wendland_c4 };
+
+inline KernelType kernel_from_name(const std::string& name) {
+  if (name == "cubic" || name == "cubic-spline" || name == "m4") return KernelType::cubic;
+  if (name == "quintic" || name == "quintic-spline" || name == "m6") return KernelType::quintic;
+  if (name == "wendland-c2" || name == "wendland_c2") return KernelType::wendland_c2;
+  if (name == "wendland-c4" || name == "wendland_c4") return KernelType::wendland_c4;
+  throw std::invalid_argument("unknown kernel '" + name +
+                              "' (valid: cubic, quintic, wendland-c2, wendland-c4)");
+}
+
+struct Cubic {
+  static constexpr double sigma = 8.0 / pi;
+  /// w(q) and dw/dq for 0 <= q < 1 (caller guarantees q < 1).
+  static inline void eval(double q, double& w, double& dw) {
+    if (q < 0.5) {
+      w = 1.0 + q * q * (6.0 * q - 6.0);
+      dw = q * (18.0 * q - 12.0);
+    } else {
+      const double t = 1.0 - q;
+      w = 2.0 * t * t * t;
+      dw = -6.0 * t * t;
+    }
+  }
+};
+
+struct Quintic {
+  static constexpr double sigma = 2187.0 / (40.0 * pi);
+  static inline void eval(double q, double& w, double& dw) {
+    const double t1 = 1.0 - q;
+    const double t1_2 = t1 * t1, t1_4 = t1_2 * t1_2;
+    w = t1_4 * t1;
+    dw = -5.0 * t1_4;
+    if (q < 2.0 / 3.0) {
+      const double t2 = 2.0 / 3.0 - q;
+      const double t2_2 = t2 * t2, t2_4 = t2_2 * t2_2;
+      w -= 6.0 * t2_4 * t2;
+      dw += 30.0 * t2_4;
+      if (q < 1.0 / 3.0) {
+        const double t3 = 1.0 / 3.0 - q;
+        const double t3_2 = t3 * t3, t3_4 = t3_2 * t3_2;
+        w += 15.0 * t3_4 * t3;
+        dw -= 75.0 * t3_4;
+      }
+    }
+  }
+};
+
+struct WendlandC2 {
+  static constexpr double sigma = 21.0 / (2.0 * pi);
+  static inline void eval(double q, double& w, double& dw) {
+    const double t = 1.0 - q, t3 = t * t * t;
+    w = t3 * t * (1.0 + 4.0 * q);
+    dw = -20.0 * q * t3;
+  }
+};
+
+struct WendlandC4 {
+  static constexpr double sigma = 495.0 / (32.0 * pi);
+  static inline void eval(double q, double& w, double& dw) {
+    const double t = 1.0 - q, t2 = t * t, t5 = t2 * t2 * t;
+    w = t5 * t * (1.0 + 6.0 * q + (35.0 / 3.0) * q * q);
+    dw = t5 * q * (-56.0 / 3.0 - (280.0 / 3.0) * q);
+  }
+};
+
+/// Runtime evaluation for tests and Python (not for hot loops).
+inline void eval_runtime(KernelType k, double q, double& w, double& dw, double& sigma) {
+  w = 0.0;
+  dw = 0.0;
+  switch (k) {
+    case KernelType::cubic: sigma = Cubic::sigma; if (q < 1.0) Cubic::eval(q, w, dw); break;
+    case KernelType::quintic: sigma = Quintic::sigma; if (q < 1.0) Quintic::eval(q, w, dw); break;
+    case KernelType::wendland_c2: sigma = WendlandC2::sigma; if (q < 1.0) WendlandC2::eval(q, w, dw); break;
+    case KernelType::wendland_c4: sigma = WendlandC4::sigma; if (q < 1.0) WendlandC4::eval(q, w, dw); break;
+  }
+}
+
+}  // namespace pesph::kernels

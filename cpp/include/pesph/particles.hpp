@@ -1,0 +1,79 @@
+// Gas particles in structure-of-arrays form, kept in tree (Morton) order so that neighbours are
+// close in memory. Vectors (position, velocities, acceleration) are stored interleaved (N x 3)
+// because every neighbour access reads all three components; scalars are separate arrays.
+// Storage never moves once allocated (reordering permutes in place), so Python's zero-copy
+// views stay valid for the life of the engine.
+//
+// Frames: no cosmology yet, so comoving = physical. Units: the caller's (default kpc, 1e10 Msun,
+// km/s).
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "timeline.hpp"
+
+namespace pesph {
+
+struct Particles {
+  std::size_t n = 0;
+  // --- kinematics ---
+  std::vector<double> pos;   ///< position at ti_current (N x 3), drifted exactly
+  std::vector<double> vel;   ///< kicked velocity: v at the start of the step + a dt/2 (N x 3)
+  std::vector<double> vpred; ///< velocity predicted to ti_current (N x 3)
+  std::vector<double> acc;   ///< hydrodynamic acceleration from the last force evaluation (N x 3)
+  std::vector<double> mass;
+  std::vector<std::uint64_t> ids;
+  // --- thermodynamics (A is the entropic function, P = A rho^gamma) ---
+  std::vector<double> entropy;       ///< kicked A (start of step + dA/dt dt/2)
+  std::vector<double> entropy_pred;  ///< A predicted to ti_current
+  std::vector<double> dAdt;
+  // --- density-loop results (predicted linearly between evaluations for inactive particles) ---
+  std::vector<double> h;             ///< kernel support radius H
+  std::vector<double> rho;           ///< kernel mass density sum_j m_j W_ij(H_i)
+  std::vector<double> Y;             ///< PESPH sum_j m_j A_j^(1/gamma) W_ij(H_i)
+  std::vector<double> h_base, rho_base, Y_base;  ///< values at ti_density
+  std::vector<double> n_eff;         ///< (4 pi / 3) H^3 sum_j W_ij
+  std::vector<double> div_v, curl_v, div_v_prev;
+  std::vector<double> gradh_q;       ///< Hopkins 2013 eq. 5 term (H/3n)(dy/dH)/[1+(H/3n)dn/dH]
+  std::vector<double> ddivv_dt;      ///< CD10 d(div v)/dt
+  std::vector<double> shear2;        ///< CD10 tr(S S^T)
+  std::vector<double> R_cd10;        ///< CD10 eq. 18
+  // --- per-particle values used by the force loop ---
+  std::vector<double> xvol;          ///< Hopkins x_i: m_i (DESPH) or m_i A_i^(1/gamma) (PESPH)
+  std::vector<double> P_over_y2;     ///< P_i / y_i^2
+  std::vector<double> pressure;      ///< the pressure the scheme uses
+  std::vector<double> rho_thermo;    ///< density converting A <-> u: rho (DESPH), Y/S (PESPH)
+  std::vector<double> u;             ///< specific internal energy A rho_thermo^(gamma-1)/(gamma-1)
+  std::vector<double> csound;
+  std::vector<double> alpha, balsara;
+  std::vector<double> v_sig;         ///< max signal velocity over neighbours
+  // --- timeline ---
+  std::vector<integertime_t> ti_begin;    ///< start of the particle's current step
+  std::vector<integertime_t> ti_density;  ///< when rho/Y/h were last computed
+  std::vector<timebin_t> bin;
+  std::vector<timebin_t> min_ngb_bin;
+  std::vector<std::uint8_t> active;
+
+  void resize(std::size_t count);
+  /// Apply new_order (new index k holds old particle new_order[k]) to every array, in place.
+  void permute(const std::vector<std::uint32_t>& new_order);
+
+  /// Visit every array with its name (used by resize, permute and state save/restore).
+  template <class F> void for_each_array(F&& f) {
+    f("pos", pos, 3); f("vel", vel, 3); f("vpred", vpred, 3); f("acc", acc, 3);
+    f("mass", mass, 1); f("ids", ids, 1);
+    f("entropy", entropy, 1); f("entropy_pred", entropy_pred, 1); f("dAdt", dAdt, 1);
+    f("h", h, 1); f("rho", rho, 1); f("Y", Y, 1);
+    f("h_base", h_base, 1); f("rho_base", rho_base, 1); f("Y_base", Y_base, 1);
+    f("n_eff", n_eff, 1); f("div_v", div_v, 1); f("curl_v", curl_v, 1); f("div_v_prev", div_v_prev, 1);
+    f("gradh_q", gradh_q, 1); f("ddivv_dt", ddivv_dt, 1); f("shear2", shear2, 1); f("R_cd10", R_cd10, 1);
+    f("xvol", xvol, 1); f("P_over_y2", P_over_y2, 1); f("pressure", pressure, 1);
+    f("rho_thermo", rho_thermo, 1); f("u", u, 1); f("csound", csound, 1);
+    f("alpha", alpha, 1); f("balsara", balsara, 1); f("v_sig", v_sig, 1);
+    f("ti_begin", ti_begin, 1); f("ti_density", ti_density, 1);
+    f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1); f("active", active, 1);
+  }
+};
+
+}  // namespace pesph

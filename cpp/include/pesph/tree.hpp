@@ -1,0 +1,63 @@
+// Octree over particles sorted by Morton key. Leaves hold <= leaf_size particles and double as
+// the "groups" of the gather loops: one candidate-neighbour list is built per active leaf and
+// shared by its particles (Phantom, GADGET-4 practice). The same tree will carry multipoles for
+// gravity. Periodic boxes use the minimum image in node-distance tests.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "params.hpp"
+#include "particles.hpp"
+
+namespace pesph {
+
+struct TreeNode {
+  std::array<double, 3> lo, hi;  ///< tight bounding box of the particles
+  double h_max = 0.0;            ///< max H of the particles (for symmetric force searches)
+  std::uint32_t first = 0, count = 0;
+  std::int32_t child_first = -1;  ///< index of the first child; children are contiguous
+  std::int32_t n_children = 0;    ///< 0 for a leaf
+};
+
+class Tree {
+ public:
+  std::vector<TreeNode> nodes;
+  std::vector<std::int32_t> leaves;  ///< indices of leaf nodes, in particle order
+  bool periodic = false;
+  std::array<double, 3> box{1, 1, 1};
+
+  /// Sort particles by Morton key (permuting them in place) and build the tree. O(N log N).
+  void build(Particles& p, const EngineParams& prm);
+  /// Recompute h_max bottom-up after the density loop changed H.
+  void update_h_max(const Particles& p);
+
+  /// Squared distance between two boxes (minimum image in periodic boxes).
+  inline double box_dist2(const std::array<double, 3>& alo, const std::array<double, 3>& ahi,
+                          const TreeNode& b) const {
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double ca = 0.5 * (alo[k] + ahi[k]), ea = 0.5 * (ahi[k] - alo[k]);
+      const double cb = 0.5 * (b.lo[k] + b.hi[k]), eb = 0.5 * (b.hi[k] - b.lo[k]);
+      double dc = std::abs(ca - cb);
+      if (periodic && dc > 0.5 * box[k]) dc = box[k] - dc;
+      const double d = dc - ea - eb;
+      if (d > 0.0) d2 += d * d;
+    }
+    return d2;
+  }
+
+  /// Collect particles of leaves within `radius` of the box [lo, hi] (gather search), or, when
+  /// `symmetric`, within max(radius, node h_max) (force search). Positions are written shifted to
+  /// the periodic image nearest the box centre, so that callers use plain differences.
+  void gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
+              bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
+              std::vector<double>& xs) const;
+
+ private:
+  void build_node(const Particles& p, const std::vector<std::uint64_t>& keys, std::int32_t node,
+                  int level, int leaf_size);
+  void compute_bounds(const Particles& p, std::int32_t node);
+};
+
+}  // namespace pesph

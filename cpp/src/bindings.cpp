@@ -1,0 +1,240 @@
+// Python bindings (nanobind). Array accessors are zero-copy, read-only views of the engine's
+// storage (kept alive with the engine); get_state() returns copies.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <nanobind/stl/unique_ptr.h>
+#include <omp.h>
+
+#include <cstring>
+#include <memory>
+#include <type_traits>
+
+#include "pesph/engine.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using pesph::Engine;
+using pesph::EngineParams;
+
+namespace {
+
+template <class T>
+nb::object copy_to_numpy(const T* src, std::size_t n, int dim) {
+  T* data = new T[n * std::size_t(dim)];
+  std::memcpy(data, src, sizeof(T) * n * std::size_t(dim));
+  nb::capsule owner(data, [](void* ptr) noexcept { delete[] static_cast<T*>(ptr); });
+  std::size_t shape[2] = {n, std::size_t(dim)};
+  return nb::cast(nb::ndarray<nb::numpy, T>(data, dim == 1 ? 1 : 2, shape, owner));
+}
+
+template <class T>
+std::vector<T> from_array(nb::handle obj, std::size_t expected, const char* name) {
+  auto arr = nb::cast<nb::ndarray<const T, nb::c_contig, nb::device::cpu>>(obj);
+  std::size_t size = 1;
+  for (std::size_t d = 0; d < arr.ndim(); ++d) size *= arr.shape(d);
+  if (expected != std::size_t(-1) && size != expected)
+    throw std::invalid_argument(std::string("array '") + name + "' has " + std::to_string(size) +
+                                " values, expected " + std::to_string(expected));
+  return std::vector<T>(arr.data(), arr.data() + size);
+}
+
+template <class T>
+nb::object view(Engine& e, std::vector<T>& v, int dim) {
+  std::size_t shape[2] = {e.p.n, std::size_t(dim)};
+  return nb::cast(nb::ndarray<nb::numpy, const T>(v.data(), dim == 1 ? 1 : 2, shape, nb::handle()),
+                  nb::rv_policy::reference);
+}
+
+nb::dict step_info(const pesph::StepInfo& s) {
+  nb::dict d;
+  d["time"] = s.time;
+  d["dt"] = s.dt;
+  d["step"] = s.step;
+  d["n_active"] = s.n_active;
+  d["n_woken"] = s.n_woken;
+  d["h_iterations"] = s.h_iterations;
+  return d;
+}
+
+std::unique_ptr<Engine> make_engine(const EngineParams& prm, nb::handle pos, nb::handle vel, nb::handle mass,
+                                    nb::handle u, nb::handle h, nb::handle ids) {
+  auto m = from_array<double>(mass, std::size_t(-1), "mass");
+  const std::size_t n = m.size();
+  auto x = from_array<double>(pos, 3 * n, "pos");
+  auto v = from_array<double>(vel, 3 * n, "vel");
+  auto uu = from_array<double>(u, n, "u");
+  auto hh = from_array<double>(h, n, "h");
+  auto id = from_array<std::uint64_t>(ids, n, "ids");
+  nb::gil_scoped_release release;
+  return std::make_unique<Engine>(prm, x, v, m, uu, hh, id);
+}
+
+}  // namespace
+
+#define PARAM(name) .def_rw(#name, &EngineParams::name)
+
+NB_MODULE(_engine, m) {
+  m.doc() = "pesph C++ engine: DESPH/PESPH SPH with individual time-steps (see docs/engine-api.md)";
+
+  nb::class_<EngineParams>(m, "EngineParams")
+      .def(nb::init<>())
+      PARAM(formulation) PARAM(kernel) PARAM(viscosity) PARAM(n_ngb) PARAM(n_ngb_tolerance)
+      PARAM(h_min) PARAM(h_max) PARAM(gamma) PARAM(alpha) PARAM(balsara) PARAM(alpha_min)
+      PARAM(alpha_max) PARAM(visc_decay_length) PARAM(visc_source) PARAM(cd10_convergent_only)
+      PARAM(conduction) PARAM(alpha_cond) PARAM(courant) PARAM(eta_acc) PARAM(dt_max) PARAM(dt_min)
+      PARAM(limiter) PARAM(limiter_bins) PARAM(time_begin) PARAM(time_end) PARAM(periodic)
+      PARAM(box_size) PARAM(leaf_size) PARAM(density_contrast_limit)
+      .def("validate", [](EngineParams p) { p.resolve(); }, "Check values; raises ValueError.");
+
+  nb::class_<Engine>(m, "Engine")
+      .def("__init__",
+           [](Engine* self, const EngineParams& prm, nb::handle pos, nb::handle vel, nb::handle mass,
+              nb::handle u, nb::handle h, nb::handle ids) {
+             auto e = make_engine(prm, pos, vel, mass, u, h, ids);
+             new (self) Engine(std::move(*e));
+           },
+           "params"_a, "pos"_a, "vel"_a, "mass"_a, "u"_a, "h"_a, "ids"_a)
+      .def("step",
+           [](Engine& e) {
+             pesph::StepInfo s;
+             {
+               nb::gil_scoped_release release;
+               s = e.step();
+             }
+             return step_info(s);
+           })
+      .def("run_until",
+           [](Engine& e, double t_stop, long long max_steps) {
+             long long done = 0;
+             while (e.time() < t_stop && e.ti_current < pesph::max_ticks && (max_steps < 0 || done < max_steps)) {
+               {
+                 nb::gil_scoped_release release;
+                 e.step();
+               }
+               ++done;
+               if (PyErr_CheckSignals() != 0) throw nb::python_error();  // Ctrl-C at a step boundary
+             }
+             return done;
+           },
+           "t"_a, "max_steps"_a = -1,
+           "Step until time >= t (on the timeline); returns the number of steps. Ctrl-C raises "
+           "KeyboardInterrupt between steps, leaving a consistent state.")
+      .def_prop_ro("time", &Engine::time)
+      .def_prop_ro("step_count", [](const Engine& e) { return e.step_count; })
+      .def_prop_ro("ti_current", [](const Engine& e) { return e.ti_current; })
+      .def_prop_ro("n", [](const Engine& e) { return e.p.n; })
+      .def_prop_ro("dt_tick", &Engine::dt_tick)
+      .def_prop_ro("params", [](const Engine& e) { return e.prm; })
+      .def_prop_ro("pos", [](Engine& e) { return view(e, e.p.pos, 3); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("vel", [](Engine& e) { return view(e, e.p.vpred, 3); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("acc", [](Engine& e) { return view(e, e.p.acc, 3); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("mass", [](Engine& e) { return view(e, e.p.mass, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("ids", [](Engine& e) { return view(e, e.p.ids, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("u", [](Engine& e) { return view(e, e.p.u, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("entropy", [](Engine& e) { return view(e, e.p.entropy_pred, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("dAdt", [](Engine& e) { return view(e, e.p.dAdt, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("density", [](Engine& e) { return view(e, e.p.rho, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("pressure_density", [](Engine& e) { return view(e, e.p.rho_thermo, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("pressure", [](Engine& e) { return view(e, e.p.pressure, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("h", [](Engine& e) { return view(e, e.p.h, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("alpha", [](Engine& e) { return view(e, e.p.alpha, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("balsara", [](Engine& e) { return view(e, e.p.balsara, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("div_v", [](Engine& e) { return view(e, e.p.div_v, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("curl_v", [](Engine& e) { return view(e, e.p.curl_v, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("timebin", [](Engine& e) { return view(e, e.p.bin, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("n_eff", [](Engine& e) { return view(e, e.p.n_eff, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("v_sig", [](Engine& e) { return view(e, e.p.v_sig, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("sound_speed", [](Engine& e) { return view(e, e.p.csound, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("active", [](Engine& e) { return view(e, e.p.active, 1); }, nb::keep_alive<0, 1>())
+      .def("conserved",
+           [](const Engine& e) {
+             const auto c = e.conserved();
+             nb::dict d;
+             d["mass"] = c.mass;
+             d["momentum"] = c.momentum;
+             d["angular_momentum"] = c.angular_momentum;
+             d["kinetic"] = c.kinetic;
+             d["thermal"] = c.thermal;
+             d["total"] = c.kinetic + c.thermal;
+             return d;
+           })
+      .def("timings",
+           [](const Engine& e) {
+             nb::dict d;
+             for (const auto& [k, v] : e.timers) d[k.c_str()] = v;
+             return d;
+           })
+      .def("get_state",
+           [](Engine& e) {
+             nb::dict d;
+             e.p.for_each_array([&](const char* name, auto& v, int dim) {
+               d[name] = copy_to_numpy(v.data(), e.p.n, dim);
+             });
+             d["ti_current"] = e.ti_current;
+             d["step_count"] = e.step_count;
+             d["n"] = e.p.n;
+             return d;
+           },
+           "Full integrator state (copies); Engine.from_state(params, state) continues bit for bit.")
+      .def_static("from_state",
+                  [](const EngineParams& prm, nb::dict state) {
+                    auto e = std::make_unique<Engine>(prm);
+                    const auto n = nb::cast<std::size_t>(state["n"]);
+                    e->p.resize(n);
+                    e->p.for_each_array([&](const char* name, auto& v, int dim) {
+                      using T = typename std::decay_t<decltype(v)>::value_type;
+                      if (!state.contains(name))
+                        throw std::invalid_argument(std::string("restart state lacks array '") + name + "'");
+                      v = from_array<T>(state[name], n * std::size_t(dim), name);
+                    });
+                    e->ti_current = nb::cast<pesph::integertime_t>(state["ti_current"]);
+                    e->step_count = nb::cast<long long>(state["step_count"]);
+                    // The tree is rebuilt at the start of every step; rebuild it now too so that
+                    // diagnostics that walk it work before the first step.
+                    e->tree.build(e->p, e->prm);
+                    return e;
+                  })
+      .def("wake",
+           [](Engine& e, std::vector<std::uint32_t> idx) { e.wake(idx); }, "indices"_a)
+      .def("set_u",
+           [](Engine& e, std::vector<std::uint32_t> idx, std::vector<double> u) { e.set_u(idx, u); },
+           "indices"_a, "u"_a)
+      .def("max_neighbour_bin_difference",
+           [](Engine& e) {
+             auto v = e.max_neighbour_bin_difference();
+             return copy_to_numpy(v.data(), v.size(), 1);
+           })
+      .def("compute_density", [](Engine& e) { nb::gil_scoped_release r; e.compute_density_all(); })
+      .def("neighbour_count", &Engine::neighbour_count, "i"_a);
+
+  m.def("kernel_w",
+        [](const std::string& name, std::vector<double> q) {
+          const auto k = pesph::kernels::kernel_from_name(name);
+          std::vector<double> out(q.size());
+          for (std::size_t i = 0; i < q.size(); ++i) {
+            double w = 0, dw = 0, s = 0;
+            pesph::kernels::eval_runtime(k, q[i], w, dw, s);
+            out[i] = s * w;
+          }
+          return copy_to_numpy(out.data(), out.size(), 1);
+        },
+        "name"_a, "q"_a, "sigma * w(q): W(r, H) = kernel_w(r/H) / H^3.");
+  m.def("kernel_dw",
+        [](const std::string& name, std::vector<double> q) {
+          const auto k = pesph::kernels::kernel_from_name(name);
+          std::vector<double> out(q.size());
+          for (std::size_t i = 0; i < q.size(); ++i) {
+            double w = 0, dw = 0, s = 0;
+            pesph::kernels::eval_runtime(k, q[i], w, dw, s);
+            out[i] = s * dw;
+          }
+          return copy_to_numpy(out.data(), out.size(), 1);
+        },
+        "name"_a, "q"_a, "sigma * dw/dq: dW/dr = kernel_dw(r/H) / H^4.");
+  m.def("set_num_threads", [](int n) { omp_set_num_threads(n); }, "n"_a);
+  m.def("get_max_threads", []() { return omp_get_max_threads(); });
+  m.attr("max_bin") = pesph::max_bin;
+}

@@ -1,0 +1,255 @@
+// Density loop: smoothing-length iteration to the neighbour-number constraint and the kernel sums
+// of every formulation in one pass over the neighbours.
+//
+// Per active particle i with support H (frame: comoving = physical here; units of the run):
+//   rho_i = sum_j m_j W_ij(H)                       kernel mass density (Springel & Hernquist 2002)
+//   n_i   = sum_j W_ij(H)                           number density; constraint (seed eq. 3):
+//           N_eff = (4 pi / 3) H^3 n_i = n_ngb
+//   Y_i   = sum_j m_j A_j^(1/gamma) W_ij(H)         PESPH pressure "density" (seed eq. 6, Hopkins 2013)
+//   and dX/dH of each for the grad-h terms (Hopkins 2013 eq. 5 / seed eq. 5).
+//   div v, |curl v| with the standard SPH estimators (Monaghan 1992), and, for Cullen & Dehnen
+//   2010, the linearly exact velocity gradient V = D T^-1 and d(div v)/dt = tr(grad a) - tr(V V)
+//   (CD10 eqs. 16-18, seed eqs. 16-18).
+//
+// Gather only: each particle sums its own neighbours, so the loop is race-free and deterministic.
+#include <algorithm>
+#include <cmath>
+#include <omp.h>
+
+#include "pesph/engine.hpp"
+
+namespace pesph {
+namespace {
+
+constexpr double four_pi_3 = 4.0 * kernels::pi / 3.0;
+
+struct Sums {
+  double rho = 0, drho = 0, n = 0, dn = 0, Y = 0, dY = 0;
+  double div = 0, curl[3] = {0, 0, 0};
+  double T[9] = {0}, D[9] = {0}, E[9] = {0};
+  double Rsum = 0;
+};
+
+/// Invert a symmetric-ish 3x3 matrix; returns false when (nearly) singular.
+inline bool invert3(const double* m, double* inv) {
+  const double c00 = m[4] * m[8] - m[5] * m[7], c01 = m[5] * m[6] - m[3] * m[8], c02 = m[3] * m[7] - m[4] * m[6];
+  const double det = m[0] * c00 + m[1] * c01 + m[2] * c02;
+  const double scale = std::abs(m[0] * m[4] * m[8]) + 1e-300;
+  if (!(std::abs(det) > 1e-8 * scale)) return false;
+  const double id = 1.0 / det;
+  inv[0] = c00 * id; inv[1] = (m[2] * m[7] - m[1] * m[8]) * id; inv[2] = (m[1] * m[5] - m[2] * m[4]) * id;
+  inv[3] = c01 * id; inv[4] = (m[0] * m[8] - m[2] * m[6]) * id; inv[5] = (m[2] * m[3] - m[0] * m[5]) * id;
+  inv[6] = c02 * id; inv[7] = (m[1] * m[6] - m[0] * m[7]) * id; inv[8] = (m[0] * m[4] - m[1] * m[3]) * id;
+  return true;
+}
+
+/// Kernel sums for particle i at support H over candidate list (cand, xs); Full adds the velocity
+/// estimators, CD10 the moment matrices.
+template <class K, bool Full, bool CD10>
+inline void sum_neighbours(const Engine& e, std::size_t i, double H, const std::uint32_t* cand,
+                           const double* xs, std::size_t nc, const double* mS, Sums& s) {
+  const Particles& p = e.p;
+  const double hinv = 1.0 / H, hinv3 = hinv * hinv * hinv, hinv4 = hinv3 * hinv;
+  const double H2 = H * H;
+  const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
+  const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
+  s = Sums();
+  for (std::size_t k = 0; k < nc; ++k) {
+    const double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    if (r2 >= H2) continue;
+    const std::uint32_t j = cand[k];
+    const double r = std::sqrt(r2), q = r * hinv;
+    double w, dw;
+    K::eval(q, w, dw);
+    const double W = K::sigma * hinv3 * w;
+    const double dWdH = -K::sigma * hinv4 * (3.0 * w + q * dw);
+    const double mj = p.mass[j];
+    s.rho += mj * W;
+    s.drho += mj * dWdH;
+    s.n += W;
+    s.dn += dWdH;
+    s.Y += mS[j] * W;
+    s.dY += mS[j] * dWdH;
+    if constexpr (Full) {
+      if (r2 > 0.0) {
+        const double gradfac = mj * K::sigma * hinv4 * dw / r;  // m_j (dW/dr)/r
+        const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
+        s.div += gradfac * (dvx * dx + dvy * dy + dvz * dz);
+        s.curl[0] += gradfac * (dvy * dz - dvz * dy);
+        s.curl[1] += gradfac * (dvz * dx - dvx * dz);
+        s.curl[2] += gradfac * (dvx * dy - dvy * dx);
+        if constexpr (CD10) {
+          const double mW = mj * W;
+          const double xj[3] = {-dx, -dy, -dz};  // x_j - x_i
+          const double vj[3] = {-dvx, -dvy, -dvz};
+          const double aj[3] = {p.acc[3 * j] - p.acc[3 * i], p.acc[3 * j + 1] - p.acc[3 * i + 1],
+                                p.acc[3 * j + 2] - p.acc[3 * i + 2]};
+          for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) {
+              s.T[3 * a + b] += mW * xj[a] * xj[b];
+              s.D[3 * a + b] += mW * vj[a] * xj[b];
+              s.E[3 * a + b] += mW * aj[a] * xj[b];
+            }
+          s.Rsum += (p.div_v_prev[j] >= 0.0 ? mW : -mW);
+        }
+      }
+    }
+  }
+  (void)e;
+}
+
+struct LocalBuffers {
+  std::vector<std::uint32_t> cand, cand2;
+  std::vector<double> xs, xs2;
+};
+
+template <class K, bool CD10>
+std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, bool all,
+                         const std::vector<double>& mS) {
+  Particles& p = e.p;
+  const EngineParams& prm = e.prm;
+  const double Nd = prm.n_ngb, tol = prm.n_ngb_tolerance;
+  std::size_t total_iter = 0;
+#pragma omp parallel reduction(+ : total_iter)
+  {
+    LocalBuffers buf;
+#pragma omp for schedule(dynamic, 4)
+    for (std::size_t l = 0; l < leaves.size(); ++l) {
+      const TreeNode& leaf = e.tree.nodes[leaves[l]];
+      double Hmax = 0.0;
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
+        if (all || p.active[i]) Hmax = std::max(Hmax, p.h[i]);
+      if (Hmax <= 0.0) continue;
+      // Margin so that most h iterations stay inside the one candidate list of the leaf.
+      double Rc = 1.15 * Hmax;
+      e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs);
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
+        if (!(all || p.active[i])) continue;
+        const std::uint32_t* cand = buf.cand.data();
+        const double* xs = buf.xs.data();
+        std::size_t nc = buf.cand.size();
+        double R_cover = Rc;  // candidates are complete within this distance of particle i
+        double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
+        Sums s;
+        bool at_bound = false;
+        for (int it = 0; it < 100; ++it) {
+          ++total_iter;
+          if (H > R_cover) {  // grown past the candidate list: gather around this particle alone
+            const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
+            R_cover = 1.25 * H;
+            e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2);
+            cand = buf.cand2.data();
+            xs = buf.xs2.data();
+            nc = buf.cand2.size();
+          }
+          sum_neighbours<K, false, false>(e, i, H, cand, xs, nc, mS.data(), s);
+          const double N = four_pi_3 * H * H * H * s.n;
+          if (std::abs(N - Nd) <= tol) break;
+          if (N < Nd) lo = H; else hi = H;
+          const double dN = 4.0 * kernels::pi * H * H * s.n + four_pi_3 * H * H * H * s.dn;
+          double Hn;
+          if (dN > 0.0) {
+            Hn = H - (N - Nd) / dN;
+            Hn = std::clamp(Hn, H / 1.5, 1.5 * H);  // trust region around Newton
+          } else {
+            Hn = (N < Nd) ? 1.26 * H : H / 1.26;
+          }
+          // Keep inside the bracket; bisect in volume if Newton leaves it.
+          if (hi > 0.0 && (Hn <= lo || Hn >= hi))
+            Hn = std::cbrt(0.5 * (lo * lo * lo + hi * hi * hi));
+          else if (hi == 0.0 && Hn <= lo)
+            Hn = 1.26 * lo;
+          if (hi > 0.0 && hi - lo < 1e-7 * hi) { H = hi; break; }  // coincident particles
+          Hn = std::clamp(Hn, prm.h_min, prm.h_max);
+          if (Hn == H) { at_bound = true; break; }
+          H = Hn;
+        }
+        if (H > R_cover) {  // the loop ended on a step beyond the list (only via `break` above)
+          const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
+          e.tree.gather(pt, pt, 1.25 * H, false, p, buf.cand2, buf.xs2);
+          cand = buf.cand2.data();
+          xs = buf.xs2.data();
+          nc = buf.cand2.size();
+        }
+        sum_neighbours<K, true, CD10>(e, i, H, cand, xs, nc, mS.data(), s);
+        // --- store the results of particle i (only i's own entries are written: race-free) ---
+        p.h[i] = H;
+        p.rho[i] = s.rho;
+        p.Y[i] = s.Y;
+        p.n_eff[i] = four_pi_3 * H * H * H * s.n;
+        p.div_v[i] = -s.div / s.rho;
+        p.curl_v[i] = std::sqrt(s.curl[0] * s.curl[0] + s.curl[1] * s.curl[1] + s.curl[2] * s.curl[2]) / s.rho;
+        // Hopkins 2013 eq. 5 with the number constraint (x~ = 1, y~ = n):
+        // q_i = (H/3n) dy/dH / [1 + (H/3n) dn/dH], y = rho (DESPH) or Y (PESPH); f_ij = 1 - q_i/x_j.
+        const double denom = 1.0 + H / (3.0 * s.n) * s.dn;
+        const double dy = (prm.formulation_e == Formulation::pressure_entropy) ? s.dY : s.drho;
+        p.gradh_q[i] = (denom > 1e-3 && !at_bound) ? H / (3.0 * s.n) * dy / denom : 0.0;
+        if constexpr (CD10) {
+          double Tinv[9], V[9], G[9];
+          if (invert3(s.T, Tinv)) {
+            for (int a = 0; a < 3; ++a)
+              for (int b = 0; b < 3; ++b) {
+                V[3 * a + b] = s.D[3 * a] * Tinv[b] + s.D[3 * a + 1] * Tinv[3 + b] + s.D[3 * a + 2] * Tinv[6 + b];
+                G[3 * a + b] = s.E[3 * a] * Tinv[b] + s.E[3 * a + 1] * Tinv[3 + b] + s.E[3 * a + 2] * Tinv[6 + b];
+              }
+            const double divV = V[0] + V[4] + V[8];
+            double trVV = 0.0, S2 = 0.0;
+            for (int a = 0; a < 3; ++a)
+              for (int b = 0; b < 3; ++b) {
+                trVV += V[3 * a + b] * V[3 * b + a];
+                const double Sab = 0.5 * (V[3 * a + b] + V[3 * b + a]) - (a == b ? divV / 3.0 : 0.0);
+                S2 += Sab * Sab;
+              }
+            p.div_v[i] = divV;  // CD10's linearly exact estimator replaces the SPH one
+            p.ddivv_dt[i] = (G[0] + G[4] + G[8]) - trVV;
+            p.shear2[i] = S2;
+          } else {
+            p.ddivv_dt[i] = 0.0;
+            p.shear2[i] = 0.0;
+          }
+          p.R_cd10[i] = s.Rsum / s.rho;
+        }
+      }
+    }
+  }
+  return total_iter;
+}
+
+template <class K>
+std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& leaves, bool all,
+                                  const std::vector<double>& mS) {
+  if (e.prm.viscosity_e == Viscosity::cd10) return density_loop<K, true>(e, leaves, all, mS);
+  return density_loop<K, false>(e, leaves, all, mS);
+}
+
+}  // namespace
+
+std::size_t Engine::density(bool all) {
+  // m_j A_j^(1/gamma) of every particle at the current time (PESPH weights; cheap O(N)).
+  mS_.resize(p.n);
+  const double ginv = 1.0 / prm.gamma;
+#pragma omp parallel for schedule(static)
+  for (std::size_t j = 0; j < p.n; ++j) mS_[j] = p.mass[j] * std::pow(p.entropy_pred[j], ginv);
+  const auto leaves_used = all ? tree.leaves : active_leaves();
+  std::size_t it = 0;
+  switch (prm.kernel_e) {
+    case kernels::KernelType::cubic: it = density_dispatch_cd10<kernels::Cubic>(*this, leaves_used, all, mS_); break;
+    case kernels::KernelType::quintic: it = density_dispatch_cd10<kernels::Quintic>(*this, leaves_used, all, mS_); break;
+    case kernels::KernelType::wendland_c2: it = density_dispatch_cd10<kernels::WendlandC2>(*this, leaves_used, all, mS_); break;
+    case kernels::KernelType::wendland_c4: it = density_dispatch_cd10<kernels::WendlandC4>(*this, leaves_used, all, mS_); break;
+  }
+  const double t_now = time();
+  (void)t_now;
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < p.n; ++i) {
+    if (!(all || p.active[i])) continue;
+    p.h_base[i] = p.h[i];
+    p.rho_base[i] = p.rho[i];
+    p.Y_base[i] = p.Y[i];
+    p.ti_density[i] = ti_current;
+  }
+  return it;
+}
+
+}  // namespace pesph

@@ -1,0 +1,294 @@
+// Engine set-up and the step: drift -> tree -> density -> force -> kick/time-steps -> limiter.
+#include "pesph/engine.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <omp.h>
+
+namespace pesph {
+namespace {
+
+class Timer {
+ public:
+  Timer(std::map<std::string, double>& acc, const char* name)
+      : acc_(acc), name_(name), t0_(std::chrono::steady_clock::now()) {}
+  ~Timer() {
+    acc_[name_] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+  }
+
+ private:
+  std::map<std::string, double>& acc_;
+  const char* name_;
+  std::chrono::steady_clock::time_point t0_;
+};
+
+}  // namespace
+
+Engine::Engine(const EngineParams& params) : prm(params) {
+  prm.resolve();
+  for (const char* k : {"tree", "density", "force", "kick_drift", "timestep"}) timers[k] = 0.0;
+}
+
+Engine::Engine(const EngineParams& params, const std::vector<double>& pos, const std::vector<double>& vel,
+               const std::vector<double>& mass, const std::vector<double>& u, const std::vector<double>& h,
+               const std::vector<std::uint64_t>& ids)
+    : Engine(params) {
+  const std::size_t n = mass.size();
+  if (n == 0) throw std::invalid_argument("no gas particles");
+  if (pos.size() != 3 * n || vel.size() != 3 * n || u.size() != n || h.size() != n || ids.size() != n)
+    throw std::invalid_argument("particle arrays have inconsistent lengths");
+  if (n >= (std::size_t(1) << 32)) throw std::invalid_argument("more than 2^32 particles in one engine");
+  p.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(mass[i] > 0.0) || !std::isfinite(mass[i]))
+      throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
+                                  ") has a non-positive or non-finite mass");
+    if (!(u[i] > 0.0) || !std::isfinite(u[i]))
+      throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
+                                  ") has a non-positive or non-finite internal energy");
+    for (int k = 0; k < 3; ++k) {
+      double x = pos[3 * i + k];
+      if (!std::isfinite(x) || !std::isfinite(vel[3 * i + k]))
+        throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
+                                    ") has a non-finite position or velocity");
+      if (prm.periodic) {
+        if (x < 0.0 || x >= prm.box_size[k])
+          throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
+                                      ") lies outside the periodic box");
+      }
+      p.pos[3 * i + k] = x;
+      p.vel[3 * i + k] = vel[3 * i + k];
+      p.vpred[3 * i + k] = vel[3 * i + k];
+    }
+    p.mass[i] = mass[i];
+    p.ids[i] = ids[i];
+    p.u[i] = u[i];
+    p.h[i] = h[i];
+    p.alpha[i] = prm.viscosity_e == Viscosity::constant ? prm.alpha : prm.alpha_min;
+    p.balsara[i] = 1.0;
+    p.active[i] = 1;
+    p.entropy[i] = p.entropy_pred[i] = 1.0;  // placeholder until densities are known
+  }
+  initialise();
+}
+
+std::vector<std::int32_t> Engine::active_leaves() const {
+  std::vector<std::int32_t> out;
+  out.reserve(tree.leaves.size());
+  for (auto l : tree.leaves) {
+    const TreeNode& nd = tree.nodes[l];
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
+      if (p.active[i]) { out.push_back(l); break; }
+  }
+  return out;
+}
+
+void Engine::rebuild_tree() {
+  Timer t(timers, "tree");
+  tree.build(p, prm);
+}
+
+void Engine::update_thermo(std::size_t i) {
+  // Thermodynamic quantities of the formulation from A (predicted), rho and Y (seed eqs. 6, 10):
+  //   DESPH: x = m, y = rho, P = A rho^gamma, rho_thermo = rho;
+  //   PESPH: x = m A^(1/gamma), y = Y, P = Y^gamma, rho_thermo = Y / A^(1/gamma).
+  //   u = P / ((gamma-1) rho_thermo), c = sqrt(gamma P / rho_thermo).
+  const double g = prm.gamma, A = p.entropy_pred[i];
+  double P, y, x, rho_th;
+  if (prm.formulation_e == Formulation::pressure_entropy) {
+    const double S = std::pow(A, 1.0 / g);
+    x = p.mass[i] * S;
+    y = p.Y[i];
+    P = std::pow(y, g);
+    rho_th = y / S;
+  } else {
+    x = p.mass[i];
+    y = p.rho[i];
+    P = A * std::pow(y, g);
+    rho_th = y;
+  }
+  p.xvol[i] = x;
+  p.pressure[i] = P;
+  p.P_over_y2[i] = P / (y * y);
+  p.rho_thermo[i] = rho_th;
+  p.u[i] = P / ((g - 1.0) * rho_th);
+  p.csound[i] = std::sqrt(g * P / rho_th);
+}
+
+void Engine::initialise() {
+  // The internal energy from the ICs sits in p.u and is permuted with the particles by the tree.
+  rebuild_tree();
+  // Smoothing-length guesses where none were given: from the leaf's mean number density.
+  for (auto l : tree.leaves) {
+    const TreeNode& nd = tree.nodes[l];
+    double vol = 1.0;
+    for (int k = 0; k < 3; ++k) vol *= std::max(nd.hi[k] - nd.lo[k], 1e-300);
+    double guess = std::cbrt(3.0 * prm.n_ngb * vol / (4.0 * kernels::pi * std::max<double>(nd.count, 1)));
+    if (!std::isfinite(guess) || guess <= 0.0) guess = 1.0;
+    if (prm.periodic) guess = std::min(guess, 0.25 * std::min({prm.box_size[0], prm.box_size[1], prm.box_size[2]}));
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
+      if (!(p.h[i] > 0.0)) p.h[i] = std::clamp(guess, std::max(prm.h_min, 1e-300), prm.h_max);
+  }
+  tree.update_h_max(p);
+  const std::vector<double> u_target(p.u.begin(), p.u.end());
+  const double g = prm.gamma;
+  {
+    Timer t(timers, "density");
+    density(true);
+    // Entropy from u: A = (gamma-1) u / rho_thermo^(gamma-1). In PESPH rho_thermo = Y/S depends on
+    // the entropies themselves: iterate to a fixed point (Hopkins 2013 §2; physics notes §3).
+    for (std::size_t i = 0; i < p.n; ++i) p.entropy_pred[i] = (g - 1.0) * u_target[i] / std::pow(p.rho[i], g - 1.0);
+    if (prm.formulation_e == Formulation::pressure_entropy) {
+      for (int it = 0; it < 100; ++it) {
+        density(true);
+        double max_change = 0.0;
+        for (std::size_t i = 0; i < p.n; ++i) {
+          const double S = std::pow(p.entropy_pred[i], 1.0 / g);
+          const double A_new = (g - 1.0) * u_target[i] / std::pow(p.Y[i] / S, g - 1.0);
+          max_change = std::max(max_change, std::abs(A_new / p.entropy_pred[i] - 1.0));
+          p.entropy_pred[i] = A_new;
+        }
+        if (max_change < 1e-6) break;
+      }
+      density(true);
+    }
+  }
+  for (std::size_t i = 0; i < p.n; ++i) {
+    p.entropy[i] = p.entropy_pred[i];
+    p.div_v_prev[i] = p.div_v[i];
+    update_thermo(i);
+    p.v_sig[i] = 2.0 * p.csound[i];
+    update_viscosity(i, 0.0);
+  }
+  tree.update_h_max(p);
+  {
+    Timer t(timers, "force");
+    force();
+  }
+  {
+    Timer t(timers, "timestep");
+    // First bins from the criteria alone, then enforce the limiter's hierarchy by lowering bins
+    // until no neighbour pair differs by more than limiter_bins (all particles start at tick 0).
+    for (std::size_t i = 0; i < p.n; ++i) p.bin[i] = criteria_bin(i);
+    if (prm.limiter) enforce_initial_hierarchy();
+    // Opening half-kick of the first step.
+    assign_opening_kicks();
+  }
+  std::fill(p.active.begin(), p.active.end(), 0);
+}
+
+void Engine::drift_to(integertime_t ti_new) {
+  Timer t(timers, "kick_drift");
+  const double t_old = time_of(ti_current), t_new = time_of(ti_new), dt = t_new - t_old;
+  const double tick = dt_tick();
+  const bool per = prm.periodic;
+  const auto L = prm.box_size;
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < p.n; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      double x = p.pos[3 * i + k] + p.vel[3 * i + k] * dt;
+      if (per) {
+        if (x >= L[k]) x -= L[k] * std::floor(x / L[k]);
+        else if (x < 0.0) x += L[k] * std::ceil(-x / L[k]);
+        if (x >= L[k]) x = 0.0;  // rounding at the upper edge
+      }
+      p.pos[3 * i + k] = x;
+    }
+    // Predicted quantities at t_new (used for every particle that enters a sum as a neighbour):
+    // v and A from the kicked values and the last derivatives; rho, Y and H linearly from the
+    // last density evaluation with d(ln rho)/dt = -div v (linear, not exponential, so deep
+    // time bins cannot run away; physics notes §6).
+    const double t_mid = time_of(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i])) * tick;
+    const double dtm = t_new - t_mid;
+    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * dtm;
+    p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * dtm, 0.5 * p.entropy[i]);
+    const double dtd = t_new - time_of(p.ti_density[i]);
+    const double fac = std::clamp(1.0 - p.div_v[i] * dtd, 0.5, 2.0);
+    p.rho[i] = p.rho_base[i] * fac;
+    p.Y[i] = p.Y_base[i] * fac;
+    p.h[i] = std::min(p.h_base[i] / std::cbrt(fac), prm.h_max);
+    update_thermo(i);
+  }
+  ti_current = ti_new;
+}
+
+StepInfo Engine::step() {
+  StepInfo info;
+  if (ti_current >= max_ticks) {
+    info.time = time();
+    info.step = step_count;
+    return info;
+  }
+  integertime_t ti_next = max_ticks;
+  for (std::size_t i = 0; i < p.n; ++i) ti_next = std::min(ti_next, p.ti_begin[i] + bin_ticks(p.bin[i]));
+  const double t_prev = time();
+  drift_to(ti_next);
+  std::size_t n_active = 0;
+  for (std::size_t i = 0; i < p.n; ++i) {
+    p.active[i] = (p.ti_begin[i] + bin_ticks(p.bin[i]) == ti_current) ? 1 : 0;
+    n_active += p.active[i];
+  }
+  std::copy(p.div_v.begin(), p.div_v.end(), p.div_v_prev.begin());
+  rebuild_tree();
+  {
+    Timer t(timers, "density");
+    info.h_iterations = density(false);
+    const double tick = dt_tick();
+#pragma omp parallel for schedule(static)
+    for (std::size_t i = 0; i < p.n; ++i) {
+      if (!p.active[i]) continue;
+      update_thermo(i);
+      update_viscosity(i, double(bin_ticks(p.bin[i])) * tick);
+    }
+    tree.update_h_max(p);
+  }
+  {
+    Timer t(timers, "force");
+    force();
+  }
+  {
+    Timer t(timers, "timestep");
+    assign_timesteps();
+    info.n_woken = limiter_wakeup();
+  }
+  ++step_count;
+  info.time = time();
+  info.dt = info.time - t_prev;
+  info.step = step_count;
+  info.n_active = n_active;
+  last = info;
+  return info;
+}
+
+Conserved Engine::conserved() const {
+  Conserved c;
+  for (std::size_t i = 0; i < p.n; ++i) {
+    const double m = p.mass[i];
+    const double* x = &p.pos[3 * i];
+    const double* v = &p.vpred[3 * i];
+    c.mass += m;
+    for (int k = 0; k < 3; ++k) c.momentum[k] += m * v[k];
+    c.angular_momentum[0] += m * (x[1] * v[2] - x[2] * v[1]);
+    c.angular_momentum[1] += m * (x[2] * v[0] - x[0] * v[2]);
+    c.angular_momentum[2] += m * (x[0] * v[1] - x[1] * v[0]);
+    c.kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    c.thermal += m * p.u[i];
+  }
+  return c;
+}
+
+void Engine::compute_density_all() {
+  std::fill(p.active.begin(), p.active.end(), 1);
+  rebuild_tree();
+  {
+    Timer t(timers, "density");
+    density(true);
+  }
+  for (std::size_t i = 0; i < p.n; ++i) update_thermo(i);
+  tree.update_h_max(p);
+  std::fill(p.active.begin(), p.active.end(), 0);
+}
+
+}  // namespace pesph

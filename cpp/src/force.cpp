@@ -1,0 +1,140 @@
+// Force loop: pressure force of both formulations, artificial viscosity and conduction, for
+// active particles. One-sided ("gather-scatter" symmetric criterion r < max(H_i, H_j)): every
+// active particle sums the full pair force of each neighbour itself, with pair terms written
+// so that the i-j and j-i evaluations are bitwise mirror images; momentum is then conserved to
+// round-off when all particles are active, and the loop needs no atomics.
+//
+// Pressure force, general Hopkins (2013) form (seed eqs. 4-5), with h from the number constraint:
+//   m_i dv_i/dt = - sum_j x_i x_j [ (P_i/y_i^2) f_ij grad_i W_ij(H_i) + (P_j/y_j^2) f_ji grad_i W_ij(H_j) ]
+//   f_ij = 1 - q_i / x_j
+//   DESPH (Springel & Hernquist 2002): x = m, y = rho, P = A rho^gamma.
+//   PESPH (Hopkins 2013, seed eqs. 6-9): x = m A^(1/gamma), y = Y, P = Y^gamma.
+// Artificial viscosity (seed eqs. 11-12, GADGET-2 signal-velocity form, Springel 2005 eq. 14):
+//   Pi_ij = -(alpha_ij/2) v_sig w_ij / rho_ij * (B_i + B_j)/2 for w_ij = v_ij.r_ij/|r_ij| < 0,
+//   v_sig = c_i + c_j - 3 w_ij, rho_ij the mean kernel (mass) density, alpha_ij = (alpha_i+alpha_j)/2,
+//   B the Balsara factor (1 when off or for CD10).
+//   dv_i/dt -= sum_j m_j Pi_ij grad_i Wbar_ij,  du_i/dt += 1/2 sum_j m_j Pi_ij v_ij.grad_i Wbar_ij.
+// Artificial conduction (seed eq. 22, Read & Hayfield 2012), in its energy form, which is
+//   pairwise antisymmetric: du_i/dt += sum_j (m_j/rho_ij) alpha_c v_sig,c L_ij (u_i - u_j) dWbar/dr,
+//   v_sig,c = max(c_i + c_j - 3 w_ij, 0), L_ij = |P_i - P_j|/(P_i + P_j).
+// du/dt is converted to dA/dt with the formulation's thermodynamic density (rho or Y/S):
+//   dA/dt = (gamma-1) rho_thermo^(1-gamma) du/dt = (A/u) du/dt.
+#include <algorithm>
+#include <cmath>
+
+#include "pesph/engine.hpp"
+
+namespace pesph {
+namespace {
+
+template <class K, bool Conduction>
+void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
+  Particles& p = e.p;
+  const EngineParams& prm = e.prm;
+  const double dcl = prm.density_contrast_limit, alpha_c = prm.alpha_cond;
+  const bool constant_alpha = prm.viscosity_e == Viscosity::constant;
+#pragma omp parallel
+  {
+    std::vector<std::uint32_t> cand;
+    std::vector<double> xs;
+#pragma omp for schedule(dynamic, 4)
+    for (std::size_t l = 0; l < leaves.size(); ++l) {
+      const TreeNode& leaf = e.tree.nodes[leaves[l]];
+      double Hmax = 0.0;
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
+        if (p.active[i]) Hmax = std::max(Hmax, p.h[i]);
+      if (Hmax <= 0.0) continue;
+      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs);
+      const std::size_t nc = cand.size();
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
+        if (!p.active[i]) continue;
+        const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
+        const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
+        const double Hi = p.h[i], Hi2 = Hi * Hi, hinv_i = 1.0 / Hi, hinv4_i = hinv_i * hinv_i * hinv_i * hinv_i;
+        const double x_i = p.xvol[i], q_over_x_i = p.gradh_q[i] / x_i, Poy2_i = p.P_over_y2[i];
+        const double minv_i = 1.0 / p.mass[i], c_i = p.csound[i], rho_i = p.rho[i];
+        const double alpha_i = constant_alpha ? prm.alpha : p.alpha[i], B_i = p.balsara[i];
+        const double P_i = p.pressure[i], u_i = p.u[i];
+        double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 2.0 * c_i;
+        int min_bin = 127;
+        for (std::size_t k = 0; k < nc; ++k) {
+          const std::uint32_t j = cand[k];
+          const double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+          const double r2 = dx * dx + dy * dy + dz * dz;
+          const double Hj = p.h[j];
+          if (j == i || (r2 >= Hi2 && r2 >= Hj * Hj)) continue;
+          const double r = std::sqrt(r2), rinv = 1.0 / r;
+          double w, dw, Fi = 0.0, Fj = 0.0;  // F = (dW/dr) / r
+          if (r < Hi) {
+            K::eval(r * hinv_i, w, dw);
+            Fi = K::sigma * hinv4_i * dw * rinv;
+          }
+          if (r < Hj) {
+            const double hinv_j = 1.0 / Hj;
+            K::eval(r * hinv_j, w, dw);
+            Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * dw * rinv;
+          }
+          const double x_j = p.xvol[j];
+          // grad-h factors, clamping the volume-weight ratio (large entropy contrasts in PESPH).
+          const double f_ij = 1.0 - q_over_x_i * std::min(x_i / x_j, dcl);
+          const double f_ji = 1.0 - (p.gradh_q[j] / x_j) * std::min(x_j / x_i, dcl);
+          const double pres = x_i * x_j * (Poy2_i * f_ij * Fi + p.P_over_y2[j] * f_ji * Fj) * minv_i;
+          double fac = pres;
+          const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
+          const double vdotr = dvx * dx + dvy * dy + dvz * dz;
+          const double wij = vdotr * rinv;
+          const double c_j = p.csound[j];
+          const double vsig = c_i + c_j - 3.0 * std::min(wij, 0.0);
+          vsig_max = std::max(vsig_max, vsig);
+          const double Fbar = 0.5 * (Fi + Fj);
+          const double rho_ij = 0.5 * (rho_i + p.rho[j]);
+          if (wij < 0.0) {
+            const double alpha_ij = 0.5 * (alpha_i + (constant_alpha ? prm.alpha : p.alpha[j]));
+            const double Pi_ij = -0.5 * alpha_ij * vsig * wij / rho_ij * 0.5 * (B_i + p.balsara[j]);
+            const double visc = p.mass[j] * Pi_ij * Fbar;
+            fac += visc;
+            du += 0.5 * visc * vdotr;
+          }
+          if constexpr (Conduction) {
+            const double vsig_c = c_i + c_j - 3.0 * wij;
+            if (vsig_c > 0.0) {
+              const double P_j = p.pressure[j];
+              const double L_ij = std::abs(P_i - P_j) / (P_i + P_j);
+              du += p.mass[j] / rho_ij * alpha_c * vsig_c * L_ij * (u_i - p.u[j]) * Fbar * r;
+            }
+          }
+          ax -= fac * dx;
+          ay -= fac * dy;
+          az -= fac * dz;
+          min_bin = std::min<int>(min_bin, p.bin[j]);
+        }
+        p.acc[3 * i] = ax;
+        p.acc[3 * i + 1] = ay;
+        p.acc[3 * i + 2] = az;
+        p.dAdt[i] = (u_i > 0.0 ? p.entropy_pred[i] / u_i : 0.0) * du;
+        p.v_sig[i] = vsig_max;
+        p.min_ngb_bin[i] = timebin_t(std::min(min_bin, 127));
+      }
+    }
+  }
+}
+
+template <class K>
+void force_dispatch(Engine& e, const std::vector<std::int32_t>& leaves) {
+  if (e.prm.conduction) force_loop<K, true>(e, leaves);
+  else force_loop<K, false>(e, leaves);
+}
+
+}  // namespace
+
+void Engine::force() {
+  const auto leaves_used = active_leaves();
+  switch (prm.kernel_e) {
+    case kernels::KernelType::cubic: force_dispatch<kernels::Cubic>(*this, leaves_used); break;
+    case kernels::KernelType::quintic: force_dispatch<kernels::Quintic>(*this, leaves_used); break;
+    case kernels::KernelType::wendland_c2: force_dispatch<kernels::WendlandC2>(*this, leaves_used); break;
+    case kernels::KernelType::wendland_c4: force_dispatch<kernels::WendlandC4>(*this, leaves_used); break;
+  }
+}
+
+}  // namespace pesph

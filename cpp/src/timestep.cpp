@@ -1,0 +1,262 @@
+// Time-steps on the integer timeline, kicks, the artificial-viscosity switches, and the Durier &
+// Dalla Vecchia (2012) time-step limiter with wake-up of neighbours (seed §2.5).
+#include <algorithm>
+#include <cmath>
+#include <omp.h>
+
+#include "pesph/engine.hpp"
+
+namespace pesph {
+namespace {
+
+/// Call f(thread, i, j) for every pair with r_ij < max(H_i, H_j), i a "source" particle.
+template <class Source, class F>
+void for_each_pair(const Engine& e, Source is_source, F&& f) {
+  const Particles& p = e.p;
+  const auto& leaves = e.tree.leaves;
+#pragma omp parallel
+  {
+    std::vector<std::uint32_t> cand;
+    std::vector<double> xs;
+    const int t = omp_get_thread_num();
+#pragma omp for schedule(dynamic, 4)
+    for (std::size_t l = 0; l < leaves.size(); ++l) {
+      const TreeNode& leaf = e.tree.nodes[leaves[l]];
+      double Hmax = 0.0;
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
+        if (is_source(i)) Hmax = std::max(Hmax, p.h[i]);
+      if (Hmax <= 0.0) continue;
+      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs);
+      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
+        if (!is_source(i)) continue;
+        const double Hi2 = p.h[i] * p.h[i];
+        for (std::size_t k = 0; k < cand.size(); ++k) {
+          const std::uint32_t j = cand[k];
+          if (j == i) continue;
+          const double dx = p.pos[3 * i] - xs[3 * k], dy = p.pos[3 * i + 1] - xs[3 * k + 1],
+                       dz = p.pos[3 * i + 2] - xs[3 * k + 2];
+          const double r2 = dx * dx + dy * dy + dz * dz;
+          if (r2 < Hi2 || r2 < p.h[j] * p.h[j]) f(t, i, j, r2);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+void Engine::update_viscosity(std::size_t i, double dt) {
+  const double c = p.csound[i], H = p.h[i], divv = p.div_v[i];
+  switch (prm.viscosity_e) {
+    case Viscosity::constant:
+      p.alpha[i] = prm.alpha;
+      break;
+    case Viscosity::mm97: {
+      // Morris & Monaghan 1997 (seed eqs. 13-15): d alpha/dt = (alpha_min - alpha)/tau + S,
+      // tau = H/(2 l c), S = S_0 max(-div v, 0); integrated implicitly over the step just ended.
+      const double tau = H / (2.0 * prm.visc_decay_length * c);
+      const double S = prm.visc_source * std::max(-divv, 0.0);
+      double a = (p.alpha[i] + dt * (prm.alpha_min / tau + S)) / (1.0 + dt / tau);
+      p.alpha[i] = std::clamp(a, prm.alpha_min, prm.alpha_max);
+      break;
+    }
+    case Viscosity::cd10: {
+      // Cullen & Dehnen 2010 (seed eqs. 16-21): shock indicator A = xi max(-d(div v)/dt, 0),
+      // xi = |2(1-R)^4 div v|^2 / (|2(1-R)^4 div v|^2 + tr(S S^T)), alpha_loc = alpha_max H^2 A /
+      // (H^2 A + 0.36 c^2); alpha jumps up to alpha_loc, else decays as exp(-dt/tau), tau = H/(l v_sig).
+      const double one_minus_R = 1.0 - p.R_cd10[i];
+      const double t = 2.0 * std::pow(one_minus_R, 4) * divv;
+      const double xi_num = t * t, xi_den = xi_num + p.shear2[i];
+      const double xi = xi_den > 0.0 ? xi_num / xi_den : 0.0;
+      double A = xi * std::max(-p.ddivv_dt[i], 0.0);
+      if (prm.cd10_convergent_only && divv >= 0.0) A = 0.0;
+      const double h2A = H * H * A;
+      const double alpha_loc = prm.alpha_max * h2A / (h2A + 0.36 * c * c);
+      double a = p.alpha[i];
+      if (alpha_loc > a) {
+        a = alpha_loc;
+      } else {
+        const double vs = std::max(p.v_sig[i], 2.0 * c);
+        const double tau = H / (prm.visc_decay_length * vs);
+        a = alpha_loc + (a - alpha_loc) * std::exp(-dt / tau);
+      }
+      p.alpha[i] = std::clamp(a, prm.alpha_min, prm.alpha_max);
+      break;
+    }
+  }
+  // Balsara (1995) switch: suppress viscosity in shear flows (not with CD10, whose xi does that).
+  if (prm.balsara && prm.viscosity_e != Viscosity::cd10) {
+    const double ad = std::abs(divv);
+    p.balsara[i] = ad / (ad + p.curl_v[i] + 1e-4 * c / H);
+  } else {
+    p.balsara[i] = 1.0;
+  }
+}
+
+/// New bin for an active particle from the Courant and acceleration criteria (GADGET-2 forms:
+/// dt = 2 C H / v_sig, dt = sqrt(2 eta H / |a|)) and dt_max, before hierarchy constraints.
+timebin_t Engine::criteria_bin(std::size_t i) const {
+  double dt = 2.0 * prm.courant * p.h[i] / p.v_sig[i];
+  const double a2 = p.acc[3 * i] * p.acc[3 * i] + p.acc[3 * i + 1] * p.acc[3 * i + 1] + p.acc[3 * i + 2] * p.acc[3 * i + 2];
+  if (a2 > 0.0) dt = std::min(dt, std::sqrt(2.0 * prm.eta_acc * p.h[i] / std::sqrt(a2)));
+  dt = std::min(dt, prm.dt_max);
+  dt = std::max(dt, prm.dt_min);
+  return timebin_t(std::clamp<int>(bin_for_ticks(dt / dt_tick()), 0, max_bin));
+}
+
+void Engine::enforce_initial_hierarchy() {
+  const int lim = prm.limiter_bins;
+  for (int round = 0; round < 64; ++round) {
+    std::vector<timebin_t> min_bin(p.bin.begin(), p.bin.end());
+    for_each_pair(*this, [](std::uint32_t) { return true; },
+                  [&](int, std::uint32_t i, std::uint32_t j, double) {
+                    min_bin[i] = std::min(min_bin[i], p.bin[j]);  // each i writes only min_bin[i]
+                  });
+    bool changed = false;
+    for (std::size_t i = 0; i < p.n; ++i) {
+      const timebin_t b = timebin_t(std::min<int>(p.bin[i], min_bin[i] + lim));
+      if (b != p.bin[i]) { p.bin[i] = b; changed = true; }
+    }
+    if (!changed) break;
+  }
+}
+
+void Engine::assign_opening_kicks() {
+  const double tick = dt_tick();
+  for (std::size_t i = 0; i < p.n; ++i) {
+    p.ti_begin[i] = ti_current;
+    const double dt = double(bin_ticks(p.bin[i])) * tick;
+    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] = p.vpred[3 * i + k] + 0.5 * dt * p.acc[3 * i + k];
+    p.entropy[i] = std::max(p.entropy_pred[i] + 0.5 * dt * p.dAdt[i], 0.5 * p.entropy_pred[i]);
+  }
+}
+
+void Engine::assign_timesteps() {
+  const double tick = dt_tick();
+  const int lim = prm.limiter_bins;
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < p.n; ++i) {
+    if (!p.active[i]) continue;
+    const double dt_old = double(bin_ticks(p.bin[i])) * tick;
+    // Closing half-kick of the step that ends now, with the new forces (KDK).
+    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += 0.5 * dt_old * p.acc[3 * i + k];
+    const double A_full = std::max(p.entropy[i] + 0.5 * dt_old * p.dAdt[i], 0.5 * p.entropy[i]);
+    int b = criteria_bin(i);
+    b = std::min<int>(b, p.bin[i] + 1);  // grow by at most a factor 2 per step
+    if (prm.limiter) b = std::min<int>(b, p.min_ngb_bin[i] + lim);
+    b = align_bin(timebin_t(std::clamp(b, 0, max_bin)), ti_current);
+    p.bin[i] = timebin_t(b);
+    p.ti_begin[i] = ti_current;
+    const double dt_new = double(bin_ticks(p.bin[i])) * tick;
+    for (int k = 0; k < 3; ++k) {
+      p.vpred[3 * i + k] = p.vel[3 * i + k];
+      p.vel[3 * i + k] += 0.5 * dt_new * p.acc[3 * i + k];  // opening half-kick of the new step
+    }
+    p.entropy_pred[i] = A_full;
+    p.entropy[i] = std::max(A_full + 0.5 * dt_new * p.dAdt[i], 0.5 * A_full);
+  }
+}
+
+void Engine::truncate_step(std::size_t j, timebin_t new_bin) {
+  // End j's step at ti_current and start a shorter one: undo the unused part of the opening
+  // half-kick (with j's last acceleration) and apply the new opening half-kick.
+  const double tick = dt_tick();
+  const timebin_t b = align_bin(std::min(new_bin, p.bin[j]), ti_current);
+  const double elapsed = double(ti_current - p.ti_begin[j]) * tick;
+  const double dt_old = double(bin_ticks(p.bin[j])) * tick, dt_new = double(bin_ticks(b)) * tick;
+  const double shift = elapsed - 0.5 * dt_old + 0.5 * dt_new;
+  for (int k = 0; k < 3; ++k) p.vel[3 * j + k] += shift * p.acc[3 * j + k];
+  const double A_now = p.entropy[j] + (elapsed - 0.5 * dt_old) * p.dAdt[j];
+  p.entropy[j] = std::max(A_now + 0.5 * dt_new * p.dAdt[j], 0.5 * std::max(A_now, 0.0) + 1e-300);
+  p.bin[j] = b;
+  p.ti_begin[j] = ti_current;
+}
+
+std::size_t Engine::limiter_wakeup() {
+  if (!prm.limiter) return 0;
+  const int lim = prm.limiter_bins;
+  const int nthreads = omp_get_max_threads();
+  std::vector<std::uint8_t> source(p.active.begin(), p.active.end());
+  std::size_t n_changed_total = 0;
+  for (int round = 0; round < 64; ++round) {
+    std::vector<std::vector<std::pair<std::uint32_t, timebin_t>>> found(nthreads);
+    for_each_pair(*this, [&](std::uint32_t i) { return source[i] != 0; },
+                  [&](int t, std::uint32_t i, std::uint32_t j, double) {
+                    if (p.bin[j] > p.bin[i] + lim) found[t].push_back({j, timebin_t(p.bin[i] + lim)});
+                  });
+    std::vector<timebin_t> limit(p.n, timebin_t(127));
+    for (auto& v : found)
+      for (auto& [j, b] : v) limit[j] = std::min(limit[j], b);
+    std::fill(source.begin(), source.end(), 0);
+    std::size_t n_changed = 0;
+    for (std::size_t j = 0; j < p.n; ++j) {
+      if (limit[j] < p.bin[j]) {
+        truncate_step(j, limit[j]);
+        source[j] = 1;  // its own neighbours may now violate the hierarchy: cascade
+        ++n_changed;
+      }
+    }
+    n_changed_total += n_changed;
+    if (n_changed == 0) break;
+  }
+  return n_changed_total;
+}
+
+void Engine::wake(const std::vector<std::uint32_t>& idx) {
+  timebin_t bmin = timebin_t(max_bin);
+  for (std::size_t i = 0; i < p.n; ++i) bmin = std::min(bmin, p.bin[i]);
+  for (auto j : idx) {
+    if (j >= p.n) throw std::out_of_range("wake: particle index " + std::to_string(j) + " out of range");
+    truncate_step(j, bmin);
+  }
+  if (prm.limiter && !idx.empty()) {
+    std::fill(p.active.begin(), p.active.end(), 0);
+    for (auto j : idx) p.active[j] = 1;
+    limiter_wakeup();
+    std::fill(p.active.begin(), p.active.end(), 0);
+  }
+}
+
+void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<double>& u_new) {
+  if (idx.size() != u_new.size()) throw std::invalid_argument("set_u: indices and values differ in length");
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const auto j = idx[k];
+    if (j >= p.n) throw std::out_of_range("set_u: particle index " + std::to_string(j) + " out of range");
+    if (!(u_new[k] > 0.0) || !std::isfinite(u_new[k]))
+      throw std::invalid_argument("set_u: internal energy must be positive and finite");
+    const double A = (prm.gamma - 1.0) * u_new[k] / std::pow(p.rho_thermo[j], prm.gamma - 1.0);
+    // The new entropy holds from now on: both the kicked and the predicted values take it.
+    p.entropy[j] = A;
+    p.entropy_pred[j] = A;
+    p.dAdt[j] = 0.0;
+    update_thermo(j);
+  }
+  wake(idx);
+}
+
+std::vector<int> Engine::max_neighbour_bin_difference() {
+  const int nthreads = omp_get_max_threads();
+  (void)nthreads;
+  std::vector<int> out(p.n, 0);
+  // Gather neighbours only (r < H_i): each i writes only out[i].
+  for_each_pair(*this, [](std::uint32_t) { return true; },
+                [&](int, std::uint32_t i, std::uint32_t j, double r2) {
+                  if (r2 < p.h[i] * p.h[i]) out[i] = std::max(out[i], int(p.bin[j]) - int(p.bin[i]));
+                });
+  return out;
+}
+
+std::size_t Engine::neighbour_count(std::size_t i) {
+  std::vector<std::uint32_t> cand;
+  std::vector<double> xs;
+  const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
+  tree.gather(pt, pt, p.h[i], false, p, cand, xs);
+  std::size_t count = 0;
+  for (std::size_t k = 0; k < cand.size(); ++k) {
+    const double dx = pt[0] - xs[3 * k], dy = pt[1] - xs[3 * k + 1], dz = pt[2] - xs[3 * k + 2];
+    if (dx * dx + dy * dy + dz * dz < p.h[i] * p.h[i]) ++count;
+  }
+  return count;
+}
+
+}  // namespace pesph

@@ -1,0 +1,200 @@
+// Morton ordering, in-place permutation of the particle arrays, and the octree.
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "pesph/tree.hpp"
+
+namespace pesph {
+
+void Particles::resize(std::size_t count) {
+  n = count;
+  for_each_array([&](const char*, auto& v, int dim) { v.assign(count * std::size_t(dim), {}); });
+}
+
+void Particles::permute(const std::vector<std::uint32_t>& new_order) {
+  // Gather into a scratch buffer and copy back, so the arrays' storage never moves (Python holds
+  // zero-copy views of it).
+  for_each_array([&](const char*, auto& v, int dim) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    std::vector<T> tmp(v.size());
+    const std::size_t count = new_order.size();
+#pragma omp parallel for schedule(static)
+    for (std::size_t k = 0; k < count; ++k)
+      for (int d = 0; d < dim; ++d) tmp[k * dim + d] = v[std::size_t(new_order[k]) * dim + d];
+    std::copy(tmp.begin(), tmp.end(), v.begin());
+  });
+}
+
+namespace {
+/// Spread the low 21 bits of x so that there are two zero bits between each.
+inline std::uint64_t spread_bits(std::uint64_t x) {
+  x &= 0x1fffff;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+constexpr int key_levels = 21;
+}  // namespace
+
+void Tree::build(Particles& p, const EngineParams& prm) {
+  periodic = prm.periodic;
+  box = prm.box_size;
+  const std::size_t n = p.n;
+  // Root cube: the periodic box (cubic cells of side max L) or the particles' bounding cube.
+  std::array<double, 3> origin{0, 0, 0};
+  double side = 0.0;
+  if (periodic) {
+    side = std::max({box[0], box[1], box[2]});
+  } else {
+    std::array<double, 3> lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) {
+        lo[k] = std::min(lo[k], p.pos[3 * i + k]);
+        hi[k] = std::max(hi[k], p.pos[3 * i + k]);
+      }
+    origin = lo;
+    side = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}) * (1.0 + 1e-12) + 1e-300;
+  }
+  const double scale = double(1u << key_levels) / side;
+  std::vector<std::uint64_t> keys(n);
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint64_t key = 0;
+    for (int k = 0; k < 3; ++k) {
+      double c = (p.pos[3 * i + k] - origin[k]) * scale;
+      std::int64_t ic = std::int64_t(c);
+      ic = std::clamp<std::int64_t>(ic, 0, (1 << key_levels) - 1);
+      key |= spread_bits(std::uint64_t(ic)) << (2 - k);
+    }
+    keys[i] = key;
+  }
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  // Stable: equal keys keep their order, so the result depends only on the state (restarts).
+  if (!std::is_sorted(keys.begin(), keys.end())) {
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::uint32_t a, std::uint32_t b) { return keys[a] < keys[b]; });
+    p.permute(order);
+    std::vector<std::uint64_t> sorted(n);
+    for (std::size_t k = 0; k < n; ++k) sorted[k] = keys[order[k]];
+    keys.swap(sorted);
+  }
+  nodes.clear();
+  leaves.clear();
+  nodes.reserve(2 * n / std::max(1, prm.leaf_size) + 16);
+  TreeNode root;
+  root.first = 0;
+  root.count = std::uint32_t(n);
+  nodes.push_back(root);
+  build_node(p, keys, 0, 0, prm.leaf_size);
+  compute_bounds(p, 0);
+}
+
+void Tree::build_node(const Particles& p, const std::vector<std::uint64_t>& keys, std::int32_t node,
+                      int level, int leaf_size) {
+  const std::uint32_t first = nodes[node].first, count = nodes[node].count;
+  if (count <= std::uint32_t(leaf_size) || level >= key_levels) {
+    leaves.push_back(node);
+    return;
+  }
+  const int shift = 3 * (key_levels - 1 - level);
+  std::uint32_t starts[9];
+  std::uint32_t i = first;
+  for (int oct = 0; oct < 8; ++oct) {
+    starts[oct] = i;
+    while (i < first + count && int((keys[i] >> shift) & 7) == oct) ++i;
+  }
+  starts[8] = first + count;
+  const std::int32_t child_first = std::int32_t(nodes.size());
+  int n_children = 0;
+  for (int oct = 0; oct < 8; ++oct) {
+    if (starts[oct + 1] == starts[oct]) continue;
+    TreeNode c;
+    c.first = starts[oct];
+    c.count = starts[oct + 1] - starts[oct];
+    nodes.push_back(c);
+    ++n_children;
+  }
+  nodes[node].child_first = child_first;
+  nodes[node].n_children = n_children;
+  for (int c = 0; c < n_children; ++c) build_node(p, keys, child_first + c, level + 1, leaf_size);
+}
+
+void Tree::compute_bounds(const Particles& p, std::int32_t node) {
+  TreeNode& nd = nodes[node];
+  nd.lo = {1e300, 1e300, 1e300};
+  nd.hi = {-1e300, -1e300, -1e300};
+  nd.h_max = 0.0;
+  if (nd.n_children == 0) {
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        nd.lo[k] = std::min(nd.lo[k], p.pos[3 * i + k]);
+        nd.hi[k] = std::max(nd.hi[k], p.pos[3 * i + k]);
+      }
+      nd.h_max = std::max(nd.h_max, p.h[i]);
+    }
+    return;
+  }
+  for (int c = 0; c < nd.n_children; ++c) {
+    compute_bounds(p, nd.child_first + c);
+    const TreeNode& ch = nodes[nd.child_first + c];
+    TreeNode& me = nodes[node];  // re-take: no reallocation happens here, but keep it explicit
+    for (int k = 0; k < 3; ++k) {
+      me.lo[k] = std::min(me.lo[k], ch.lo[k]);
+      me.hi[k] = std::max(me.hi[k], ch.hi[k]);
+    }
+    me.h_max = std::max(me.h_max, ch.h_max);
+  }
+}
+
+void Tree::update_h_max(const Particles& p) {
+  // Children have larger indices than their parents: one reverse sweep is bottom-up.
+  for (std::size_t k = nodes.size(); k-- > 0;) {
+    TreeNode& nd = nodes[k];
+    double hm = 0.0;
+    if (nd.n_children == 0) {
+      for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) hm = std::max(hm, p.h[i]);
+    } else {
+      for (int c = 0; c < nd.n_children; ++c) hm = std::max(hm, nodes[nd.child_first + c].h_max);
+    }
+    nd.h_max = hm;
+  }
+}
+
+void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
+                  bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
+                  std::vector<double>& xs) const {
+  idx.clear();
+  xs.clear();
+  const std::array<double, 3> centre{0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])};
+  std::int32_t stack[512];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const TreeNode& nd = nodes[stack[--top]];
+    const double r = symmetric ? std::max(radius, nd.h_max) : radius;
+    if (box_dist2(lo, hi, nd) >= r * r) continue;
+    if (nd.n_children == 0) {
+      for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
+        idx.push_back(j);
+        for (int k = 0; k < 3; ++k) {
+          double x = p.pos[3 * j + k];
+          if (periodic) {
+            const double d = x - centre[k];
+            if (d > 0.5 * box[k]) x -= box[k];
+            else if (d < -0.5 * box[k]) x += box[k];
+          }
+          xs.push_back(x);
+        }
+      }
+    } else {
+      for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
+    }
+  }
+}
+
+}  // namespace pesph
