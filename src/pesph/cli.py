@@ -1,0 +1,129 @@
+"""The ``pesph`` command line.
+
+``pesph run PARAMS.yml [--output DIR] [--threads N] [--restart] [--overwrite] [--preset NAME]``
+and ``pesph info FILE...``; other components add subcommands through ``_PLUGIN_MODULES``.
+
+User errors (bad parameters, bad input files, an output directory in the way) print
+``pesph: error: <one line>`` and exit with status 2; an interrupted run exits with 130 after
+writing its restart file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from pesph import __version__
+from pesph.errors import PesphError
+
+# Modules that add subcommands: each exposes register(subparsers), adding a subparser with
+# set_defaults(func=callable(args) -> int). Missing ones are skipped so they can come later.
+_PLUGIN_MODULES = ["pesph.cooling.cli", "pesph.problems.cli", "pesph.cosmology.cli"]
+
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pesph.config import load_config
+    from pesph.driver import Simulation, format_summary
+
+    if args.params is None and not args.restart:
+        raise PesphError("run: a parameter file is required (or --restart with --output)")
+    config = None
+    if args.params is not None:
+        config = load_config(args.params, preset=args.preset)
+    sim = Simulation(config, args.output, threads=args.threads, overwrite=args.overwrite,
+                     restart=args.restart)
+    result = sim.run()
+    if result["summary"] is not None:
+        print(format_summary(result["summary"]))
+    if result["status"] == "interrupted":
+        params = args.params if args.params is not None else ""
+        print(f"pesph: interrupted at t = {result['time']:.6g} (step "
+              f"{sim.engine.step_count}); restart file written to {result['restart']}; "
+              f"continue with: pesph run {params} --output {args.output} --restart".replace("  ", " "),
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"pesph: run complete at t = {result['time']:.6g}; {len(result['snapshots'])} "
+          f"snapshot(s) in {args.output}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from pesph.io import describe
+
+    for k, path in enumerate(args.files):
+        if k:
+            print()
+        print(describe(path))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with the built-in and plugin subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="pesph", description="Cosmological SPH with density-entropy and pressure-entropy "
+                                  "formulations (Huang et al. 2019).")
+    parser.add_argument("--version", action="version", version=f"pesph {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug log messages")
+    parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a simulation from a YAML parameter file")
+    run.add_argument("params", nargs="?", help="YAML parameter file")
+    run.add_argument("-o", "--output", default="output",
+                     help="output directory (default: ./output)")
+    run.add_argument("-t", "--threads", type=int, default=None,
+                     help="OpenMP threads (default: Runtime.threads, else all cores)")
+    run.add_argument("--restart", action="store_true",
+                     help="continue from the latest restart file in the output directory")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the results of an earlier run in the output directory")
+    run.add_argument("--preset", default=None,
+                     help="numerical scheme preset (desph, pesph, pesph-cd10-ac), "
+                          "overriding Hydro.preset")
+    run.set_defaults(func=_cmd_run)
+
+    info = sub.add_parser("info", help="describe a snapshot, IC or restart file")
+    info.add_argument("files", nargs="+", metavar="FILE")
+    info.set_defaults(func=_cmd_info)
+
+    for name in _PLUGIN_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``pesph`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="pesph: %(message)s")
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return EXIT_USER_ERROR
+    try:
+        return int(args.func(args) or 0)
+    except PesphError as exc:
+        print(f"pesph: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except ModuleNotFoundError as exc:
+        if exc.name != "pesph._engine":
+            raise
+        print("pesph: error: the C++ engine (pesph._engine) is not built; run `pip install .` "
+              "or `bash tools/build_inplace.sh`", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("pesph: aborted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

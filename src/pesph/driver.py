@@ -1,0 +1,453 @@
+"""The run loop: ICs -> engine -> snapshots, statistics, timings and restarts.
+
+Outputs in the output directory::
+
+    used_parameters.yml      fully resolved configuration
+    <subdir>/<basename>_NNNN.hdf5  snapshots at the scheduled times
+    statistics.csv           conserved quantities every Statistics.every_n_steps steps
+    timings.csv              wall seconds per step and phase (engine phases + I/O)
+    timings_summary.json     end-of-run totals (also printed as a table)
+    restart/restart.hdf5     restart file (on Ctrl-C, periodically, at the end)
+
+Ctrl-C stops at the next step boundary, writes a restart file and returns; ``restart=True``
+continues from it bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import shutil
+import signal
+import sys
+import time as _time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pesph.config import Config, config_from_dict, load_config, to_engine_params, to_yaml
+from pesph.errors import ConfigError, InputError, OutputExistsError
+from pesph.io import (latest_restart, particles_from_engine, read_ic, read_restart,
+                      write_restart, write_snapshot)
+
+log = logging.getLogger("pesph")
+
+STAT_COLUMNS = ["time", "step", "mass", "px", "py", "pz", "Lx", "Ly", "Lz", "kinetic",
+                "thermal", "total", "rel_energy_error"]
+RESTART_NAME = "restart.hdf5"
+_OUR_OUTPUTS = ("used_parameters.yml", "statistics.csv", "timings.csv", "timings_summary.json",
+                "restart")
+
+
+def output_times(config: Config) -> list[float]:
+    """Scheduled snapshot times.
+
+    ``Snapshots.times`` if given; else ``time_first + k delta_time`` up to ``time_end``; else
+    none (only the final snapshot, which every run writes).
+    """
+    snaps, ti = config.Snapshots, config.TimeIntegration
+    if snaps.times is not None:
+        return list(snaps.times)
+    if snaps.delta_time is None:
+        return []
+    first = ti.time_begin if snaps.time_first is None else snaps.time_first
+    count = int(math.floor((ti.time_end - first) / snaps.delta_time * (1 + 1e-12))) + 1
+    return [first + k * snaps.delta_time for k in range(count)]
+
+
+class _Progress:
+    """Live ``\\r`` status line on a terminal, periodic log lines otherwise."""
+
+    def __init__(self, t_begin: float, t_end: float, stream=None, every_s: float = 5.0):
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t_begin, self.t_end = t_begin, t_end
+        self.every_s = 0.2 if self.tty else every_s
+        self.wall0 = _time.perf_counter()
+        self.sim0: float | None = None
+        self.last = -math.inf
+
+    def update(self, sim_time: float, step: int, n_active: int, force: bool = False) -> None:
+        now = _time.perf_counter()
+        if self.sim0 is None:
+            self.sim0 = sim_time
+        if not force and now - self.last < self.every_s:
+            return
+        self.last = now
+        wall = now - self.wall0
+        rate = (sim_time - self.sim0) / wall if wall > 0 else 0.0
+        eta = (self.t_end - sim_time) / rate if rate > 0 else math.inf
+        eta_text = "?" if not math.isfinite(eta) else f"{eta:.0f} s"
+        frac = (sim_time - self.t_begin) / (self.t_end - self.t_begin)
+        line = (f"t = {sim_time:.6g} ({100 * frac:5.1f} %)  step {step}  active {n_active}  "
+                f"wall {wall:.1f} s  ETA {eta_text}")
+        if self.tty:
+            self.stream.write("\r" + line + "\033[K")
+            self.stream.flush()
+        else:
+            log.info(line)
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+class Simulation:
+    """One run of the engine driven by a parameter file.
+
+    Parameters
+    ----------
+    config
+        Resolved :class:`~pesph.config.Config` or a parameter file path.
+    output_dir
+        Where outputs go. An existing non-empty directory is refused unless ``overwrite``
+        (pesph's own outputs there are removed first) or ``restart``.
+    threads
+        OpenMP threads (overrides ``Runtime.threads``); None/0 for the configured value.
+    overwrite
+        Replace earlier results in ``output_dir``.
+    restart
+        Continue from the latest restart file in ``output_dir/restart``. The run then uses the
+        configuration stored in the restart file (a continuation must use the same timeline).
+    progress_stream
+        Stream for the progress line (default stderr).
+    """
+
+    def __init__(self, config: Config | str | os.PathLike, output_dir: str | os.PathLike,
+                 threads: int | None = None, overwrite: bool = False, restart: bool = False,
+                 progress_stream=None):
+        self.output_dir = Path(output_dir)
+        self.restart = restart
+        self._restart_data = None
+        if restart:
+            path = latest_restart(self.output_dir / "restart", RESTART_NAME)
+            if path is None:
+                raise InputError(f"{self.output_dir}: no readable restart file in "
+                                 f"{self.output_dir / 'restart'}; run without --restart first")
+            self._restart_data = read_restart(path)
+            self.restart_path = path
+            import yaml
+
+            stored = config_from_dict(yaml.safe_load(self._restart_data.config_yaml),
+                                      source=str(path))
+            given = config if isinstance(config, Config) else (
+                load_config(config) if config is not None else None)
+            if given is not None and given.to_dict() != stored.to_dict():
+                log.warning("%s: the parameters differ from those stored in the restart file; "
+                            "continuing with the stored ones", getattr(given, "source", config))
+            self.config = stored
+        else:
+            self.config = config if isinstance(config, Config) else load_config(config)
+            self._prepare_output_dir(overwrite)
+        self.threads = threads if threads else self.config.Runtime.threads
+        self.progress_stream = progress_stream
+        self.engine = None
+        self.stop_requested = False
+        self.snapshots_written: list[Path] = []
+        self._next_output = 0
+        self._e0: float | None = None
+        self._wall_before = 0.0
+        self._io_seconds = 0.0
+        self._box = None
+        self._status = "running"
+
+    # ------------------------------------------------------------------ setup
+    def _prepare_output_dir(self, overwrite: bool) -> None:
+        out = self.output_dir
+        if out.exists() and not out.is_dir():
+            raise OutputExistsError(f"{out}: exists and is not a directory")
+        if out.exists() and any(out.iterdir()):
+            if not overwrite:
+                raise OutputExistsError(
+                    f"{out}: output directory is not empty; use --overwrite to replace its "
+                    "results or --restart to continue the run")
+            self._remove_old_outputs()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "used_parameters.yml").write_text(to_yaml(self.config))
+
+    def _remove_old_outputs(self) -> None:
+        """Delete what an earlier pesph run wrote here (and nothing else)."""
+        snaps = self.config.Snapshots
+        for name in _OUR_OUTPUTS:
+            path = self.output_dir / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+        for path in (self.output_dir / snaps.subdir).glob(f"{snaps.basename}_*.hdf5"):
+            path.unlink()
+
+    def _set_threads(self, engine_module) -> None:
+        if self.threads and self.threads > 0 and hasattr(engine_module, "set_num_threads"):
+            engine_module.set_num_threads(int(self.threads))
+
+    def _build_engine(self):
+        from pesph import _engine
+
+        self._set_threads(_engine)
+        cfg = self.config
+        ic = cfg.InitialConditions
+        if self._restart_data is not None:
+            meta = self._restart_data.meta
+            self._box = meta.get("box_size")
+            params = self._engine_params(self._box)
+            engine = _engine.Engine.from_state(params, self._restart_data.state)
+            self._next_output = int(meta.get("next_output", 0))
+            self._e0 = meta.get("e0")
+            self._wall_before = float(meta.get("wall_seconds", 0.0))
+            self._trim_csv("statistics.csv", engine.step_count)
+            self._trim_csv("timings.csv", engine.step_count)
+            log.info("restarted from %s at t = %g, step %d", self.restart_path, engine.time,
+                     engine.step_count)
+            return engine
+        data = read_ic(ic.file, ic.periodic, ic.box_size)
+        self._box = data["box_size"]
+        params = self._engine_params(self._box)
+        h = np.full(len(data["u"]), ic.h_guess) if ic.h_guess is not None else data["h"]
+        log.info("read %d gas particles from %s", len(data["u"]), ic.file)
+        try:
+            return _engine.Engine(params, data["pos"], data["vel"], data["mass"], data["u"], h,
+                                  data["ids"])
+        except ValueError as exc:
+            raise InputError(f"{ic.file}: the engine rejected the initial conditions: {exc}") from None
+
+    def _engine_params(self, box):
+        params = to_engine_params(self.config, box)
+        if hasattr(params, "validate"):
+            try:
+                params.validate()
+            except ValueError as exc:
+                raise ConfigError(f"{self.config.source}: engine rejected the parameters: "
+                                  f"{exc}") from None
+        return params
+
+    # ------------------------------------------------------------------ outputs
+    def _snapshot_path(self, index: int) -> Path:
+        snaps = self.config.Snapshots
+        return self.output_dir / snaps.subdir / f"{snaps.basename}_{index:04d}.hdf5"
+
+    def write_snapshot(self, index: int, requested_time: float | None = None) -> Path:
+        """Write snapshot ``index`` of the current engine state; returns its path."""
+        t0 = _time.perf_counter()
+        cfg, eng = self.config, self.engine
+        parts = particles_from_engine(eng, cfg.Snapshots.fields, cfg.Hydro.gamma,
+                                      cfg.Snapshots.mean_molecular_weight, cfg.Units)
+        header = {"Time": float(eng.time), "BoxSize": self._box if cfg.InitialConditions.periodic
+                  else None, "Scheme": _scheme_name(cfg), "StepCount": int(eng.step_count)}
+        if requested_time is not None:
+            header["RequestedTime"] = float(requested_time)
+        path = self._snapshot_path(index)
+        write_snapshot(path, parts, header, cfg, overwrite=self.restart)
+        self.snapshots_written.append(path)
+        self._io_seconds += _time.perf_counter() - t0
+        log.debug("wrote %s at t = %g", path, eng.time)
+        return path
+
+    def write_restart(self, reason: str) -> Path:
+        """Write the restart file for the current state; returns its path."""
+        t0 = _time.perf_counter()
+        path = self.output_dir / "restart" / RESTART_NAME
+        meta = {"next_output": self._next_output, "e0": self._e0, "reason": reason,
+                "time": float(self.engine.time), "step": int(self.engine.step_count),
+                "box_size": self._box, "wall_seconds": self._wall_before + self._elapsed(),
+                "status": self._status}
+        write_restart(path, self.engine.get_state(), self.config, meta)
+        self._io_seconds += _time.perf_counter() - t0
+        return path
+
+    def _trim_csv(self, name: str, last_step: int) -> None:
+        """Drop rows after ``last_step`` (written after the restart dump by the interrupted run)."""
+        path = self.output_dir / name
+        if not path.exists():
+            return
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        if not rows:
+            return
+        col = rows[0].index("step")
+        kept = [rows[0]] + [r for r in rows[1:] if int(r[col]) <= last_step]
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerows(kept)
+
+    def _stat_row(self) -> list:
+        c = self.engine.conserved()
+        total = float(c["total"])
+        if self._e0 is None:
+            self._e0 = total
+        rel = (total - self._e0) / abs(self._e0) if self._e0 else 0.0
+        p = np.asarray(c["momentum"], dtype=float)
+        L = np.asarray(c["angular_momentum"], dtype=float)
+        return [repr(float(self.engine.time)), int(self.engine.step_count), repr(float(c["mass"])),
+                *map(repr, p.tolist()), *map(repr, L.tolist()), repr(float(c["kinetic"])),
+                repr(float(c["thermal"])), repr(total), repr(rel)]
+
+    # ------------------------------------------------------------------ loop
+    def request_stop(self) -> None:
+        """Ask the loop to stop at the next step boundary (what Ctrl-C does)."""
+        self.stop_requested = True
+
+    def _elapsed(self) -> float:
+        return _time.perf_counter() - self._wall0 if hasattr(self, "_wall0") else 0.0
+
+    def _install_sigint(self):
+        if not _is_main_thread():
+            return None  # signal handlers can only be set from the main thread
+
+        def handler(signum, frame):
+            if self.stop_requested:
+                raise KeyboardInterrupt  # second Ctrl-C: give up at once
+            self.stop_requested = True
+            log.warning("interrupt: stopping at the next step boundary (Ctrl-C again to abort)")
+
+        return signal.signal(signal.SIGINT, handler)
+
+    def run(self, max_steps: int | None = None) -> dict[str, Any]:
+        """Run to ``time_end`` (or until stopped / ``max_steps`` steps in this call).
+
+        Returns
+        -------
+        dict
+            ``status`` ('completed' or 'interrupted'), ``time``, ``steps``, ``restart`` (path
+            of the restart file written at the stop, if any), ``snapshots`` (paths).
+        """
+        self._wall0 = _time.perf_counter()
+        previous = self._install_sigint()
+        try:
+            return self._run(max_steps)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+
+    def _run(self, max_steps: int | None) -> dict[str, Any]:
+        cfg = self.config
+        ti = cfg.TimeIntegration
+        self.engine = eng = self._build_engine()
+        times = output_times(cfg)
+        if self._restart_data is not None and self._restart_data.meta.get("status") == "completed":
+            log.info("%s: the run is already complete (t = %g)", self.restart_path, eng.time)
+            return {"status": "completed", "time": float(eng.time), "steps": 0,
+                    "restart": self.restart_path, "snapshots": [], "summary": None}
+        tol = 0.5 * float(getattr(eng, "dt_tick", 0.0))
+        stats_file, stats = self._open_csv("statistics.csv", STAT_COLUMNS)
+        phases = list(eng.timings())
+        timing_file, timings = self._open_csv(
+            "timings.csv", ["step", "time", "dt", "n_active", "wall"] + phases + ["other", "io"])
+        progress = _Progress(ti.time_begin, ti.time_end, self.progress_stream)
+        totals = {k: 0.0 for k in phases + ["other", "io", "wall"]}
+        restart_every = cfg.Restarts.every_wall_minutes * 60.0
+        last_restart = _time.perf_counter()
+        steps_done, particle_updates, status, restart_path = 0, 0, "completed", None
+        try:
+            if not self.restart:
+                stats.writerow(self._stat_row())
+            self._write_due_outputs(times, tol)
+            prev = eng.timings()
+            while eng.time < ti.time_end - tol:
+                if self.stop_requested or (max_steps is not None and steps_done >= max_steps):
+                    status = "interrupted"
+                    break
+                self._io_seconds = 0.0
+                w0 = _time.perf_counter()
+                info = eng.step()
+                steps_done += 1
+                particle_updates += int(info["n_active"])
+                if eng.step_count % cfg.Statistics.every_n_steps == 0:
+                    stats.writerow(self._stat_row())
+                self._write_due_outputs(times, tol)
+                if cfg.Restarts.enabled and restart_every > 0 and \
+                        _time.perf_counter() - last_restart >= restart_every:
+                    self.write_restart("periodic")
+                    last_restart = _time.perf_counter()
+                now = eng.timings()
+                wall = _time.perf_counter() - w0
+                row = {k: now[k] - prev.get(k, 0.0) for k in phases}
+                row["io"] = self._io_seconds
+                row["other"] = max(wall - sum(row.values()), 0.0)
+                row["wall"] = wall
+                prev = now
+                for k in totals:
+                    totals[k] += row[k]
+                timings.writerow([eng.step_count, repr(float(eng.time)), repr(float(info["dt"])),
+                                  int(info["n_active"]), f"{wall:.6e}"]
+                                 + [f"{row[k]:.6e}" for k in phases + ["other", "io"]])
+                progress.update(eng.time, eng.step_count, int(info["n_active"]))
+            if status == "completed":
+                if eng.step_count % cfg.Statistics.every_n_steps != 0:
+                    stats.writerow(self._stat_row())
+                if not self._final_written(times, tol):
+                    self.write_snapshot(self._next_output)
+                    self._next_output += 1
+            self._status = status
+            if cfg.Restarts.enabled or status == "interrupted":
+                restart_path = self.write_restart("stop" if status == "interrupted" else "end")
+        finally:
+            progress.update(eng.time, eng.step_count, 0, force=True)
+            progress.close()
+            stats_file.close()
+            timing_file.close()
+        summary = self._summary(totals, steps_done, particle_updates, status)
+        return {"status": status, "time": float(eng.time), "steps": steps_done,
+                "restart": restart_path, "snapshots": list(self.snapshots_written),
+                "summary": summary}
+
+    def _final_written(self, times: list[float], tol: float) -> bool:
+        end = self.config.TimeIntegration.time_end
+        return bool(times) and self._next_output >= len(times) and times[-1] >= end - tol
+
+    def _write_due_outputs(self, times: list[float], tol: float) -> None:
+        while self._next_output < len(times) and self.engine.time >= times[self._next_output] - tol:
+            self.write_snapshot(self._next_output, times[self._next_output])
+            self._next_output += 1
+
+    def _open_csv(self, name: str, columns: list[str]):
+        path = self.output_dir / name
+        append = self.restart and path.exists()
+        f = open(path, "a" if append else "w", newline="", buffering=1)
+        writer = csv.writer(f)
+        if not append:
+            writer.writerow(columns)
+        return f, writer
+
+    def _summary(self, totals: dict[str, float], steps: int, updates: int, status: str) -> dict:
+        wall = totals["wall"]
+        summary = {
+            "status": status,
+            "steps": steps,
+            "particle_updates": updates,
+            "wall_seconds": wall,
+            "updates_per_second": updates / wall if wall > 0 else 0.0,
+            "phases": {k: {"seconds": v, "fraction": v / wall if wall > 0 else 0.0}
+                       for k, v in totals.items() if k != "wall"},
+            "threads": self.threads,
+            "n_particles": int(self.engine.n),
+        }
+        (self.output_dir / "timings_summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
+
+
+def format_summary(summary: dict) -> str:
+    """The end-of-run timing table as text."""
+    lines = [f"{'phase':<12}{'seconds':>12}{'fraction':>10}"]
+    for name, v in summary["phases"].items():
+        lines.append(f"{name:<12}{v['seconds']:>12.3f}{100 * v['fraction']:>9.1f}%")
+    lines.append(f"{'total':<12}{summary['wall_seconds']:>12.3f}{100.0:>9.1f}%")
+    lines.append(f"{summary['steps']} steps, {summary['particle_updates']} particle updates "
+                 f"({summary['updates_per_second']:.3g} per second), "
+                 f"{summary['n_particles']} particles")
+    return "\n".join(lines)
+
+
+def _scheme_name(cfg: Config) -> str:
+    return (f"{cfg.Hydro.formulation}/{cfg.Kernel.name}-{cfg.Kernel.n_ngb:g}/"
+            f"{cfg.Viscosity.scheme}/conduction-{'on' if cfg.Conduction.enabled else 'off'}")
+
+
+def _is_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
