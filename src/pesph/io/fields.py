@@ -43,8 +43,9 @@ class FieldSpec:
 
     def cgs_factor(self, units) -> float:
         """Conversion factor to cgs for the given :class:`~pesph.config.sections.Units`."""
-        return (units.UnitLength_in_cm ** self.L * units.UnitMass_in_g ** self.M
-                * units.UnitTime_in_s ** self.t)
+        # L^l M^m t^k = L^(l+k) V^(-k) M^m with t = L/V: exact for velocities and energies.
+        return (units.UnitLength_in_cm ** (self.L + self.t)
+                * units.UnitVelocity_in_cm_per_s ** (-self.t) * units.UnitMass_in_g ** self.M)
 
 
 SNAPSHOT_FIELDS: dict[str, FieldSpec] = {
