@@ -1,0 +1,123 @@
+"""``CoolingConfig``: the validated ``Cooling:`` section of a pesph parameter file."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from typing import Any, Mapping
+
+from .errors import CoolingConfigError
+from .uvb import UVB_NAMES
+
+METAL_MODELS = ("none", "cie", "photoionised", "wiersma09")
+CIE_TABLES = ("sd93", "wiersma09")
+_ALIASES = {"photoionized": "photoionised"}
+
+
+@dataclasses.dataclass(frozen=True)
+class CoolingConfig:
+    """Configuration of radiative cooling and photoheating.
+
+    Attributes
+    ----------
+    uvb : {"hm12", "hm01", "fg09", "none"}
+        UV background (TREECOOL tables shipped in ``pesph/cooling/data``). ``hm01`` is a table we
+        derived from the published HM01 spectrum (see docs/cooling.md).
+    metals : {"none", "cie", "photoionised", "wiersma09"}
+        Metal-line cooling added to the primordial network.
+    cie_table : {"sd93", "wiersma09"}
+        Source of the ``cie`` metal curve: Sutherland & Dopita 1993 or the W09 ``z_collis`` table.
+    temperature_floor : float
+        Minimum temperature [K] enforced by :meth:`CoolingModel.update_energy` (>= 10 K, the
+        bottom of the tables).
+    uvb_above_zmax : {"zero", "constant"}
+        Background above the table's last redshift: off (acts as reionisation) or held constant.
+    reionisation_redshift : float or None
+        If set, the background is switched off for z above it.
+    tables_path : str or None
+        Directory that replaces the shipped ``data`` directory (same file names).
+    photoionised_table : str or None
+        Explicit CLOUDY metal table (grackle layout) for ``metals: photoionised``.
+    wiersma09_path : str or None
+        Directory of per-redshift Wiersma et al. (2009) tables; required for ``wiersma09``.
+    cooling_timestep : float or None
+        If set (> 0), :meth:`CoolingModel.cooling_timestep` returns this factor times the cooling
+        time; None disables the criterion.
+    helium_mass_fraction : float
+        Primordial helium mass fraction Y (KWH96 use 0.24); X_H = 1 - Y.
+    T_cmb0 : float
+        Present-day CMB temperature [K] for Compton cooling.
+    """
+
+    uvb: str = "hm12"
+    metals: str = "none"
+    cie_table: str = "sd93"
+    temperature_floor: float = 10.0
+    uvb_above_zmax: str = "zero"
+    reionisation_redshift: float | None = None
+    tables_path: str | None = None
+    photoionised_table: str | None = None
+    wiersma09_path: str | None = None
+    cooling_timestep: float | None = None
+    helium_mass_fraction: float = 0.24
+    T_cmb0: float = 2.7255
+
+    def __post_init__(self):
+        def num(key, lo=None, hi=None, allow_none=False):
+            v = getattr(self, key)
+            if v is None and allow_none:
+                return
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CoolingConfigError(f"{key}: expected a finite number, got {v!r}")
+            if lo is not None and v < lo:
+                raise CoolingConfigError(f"{key}: must be >= {lo}, got {v!r}")
+            if hi is not None and v >= hi:
+                raise CoolingConfigError(f"{key}: must be < {hi}, got {v!r}")
+
+        def choice(key, options):
+            v = getattr(self, key)
+            v2 = _ALIASES.get(v, v) if isinstance(v, str) else v
+            if v2 not in options:
+                raise CoolingConfigError(f"{key}: {v!r} is not one of {', '.join(options)}")
+            object.__setattr__(self, key, v2)
+
+        choice("uvb", UVB_NAMES)
+        choice("metals", METAL_MODELS)
+        choice("cie_table", CIE_TABLES)
+        choice("uvb_above_zmax", ("zero", "constant"))
+        num("temperature_floor", lo=10.0, hi=1e9)
+        num("reionisation_redshift", lo=0.0, allow_none=True)
+        num("helium_mass_fraction", lo=0.0, hi=0.5)
+        num("T_cmb0", lo=0.0)
+        num("cooling_timestep", allow_none=True)
+        if self.cooling_timestep is not None and self.cooling_timestep <= 0:
+            raise CoolingConfigError(
+                f"cooling_timestep: must be > 0 (or null to disable), got {self.cooling_timestep!r}")
+        for key in ("tables_path", "photoionised_table", "wiersma09_path"):
+            v = getattr(self, key)
+            if v is not None and not isinstance(v, (str, bytes)) and not hasattr(v, "__fspath__"):
+                raise CoolingConfigError(f"{key}: expected a path string, got {v!r}")
+        if self.metals == "wiersma09" and not self.wiersma09_path:
+            raise CoolingConfigError(
+                "wiersma09_path: required when metals is 'wiersma09' (directory of z_*.hdf5 "
+                "tables; they are not shipped, see docs/cooling.md)")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None) -> "CoolingConfig":
+        """Build from a mapping (the YAML ``Cooling:`` section), rejecting unknown keys.
+
+        The error names the unknown key and the closest valid one.
+        """
+        d = dict(d or {})
+        names = [f.name for f in dataclasses.fields(cls)]
+        for key in d:
+            if key not in names:
+                close = difflib.get_close_matches(str(key), names, n=1)
+                hint = f"; did you mean '{close[0]}'?" if close else ""
+                raise CoolingConfigError(f"{key}: unknown Cooling parameter{hint}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        """Plain dict of all parameters (for writing the resolved configuration)."""
+        return dataclasses.asdict(self)

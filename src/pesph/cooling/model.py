@@ -1,0 +1,654 @@
+"""``CoolingModel``: vectorised cooling rates and implicit thermal-energy update.
+
+Design (see docs/cooling.md for the equations):
+
+* The KWH96 rate coefficients are tabulated once in log T (:class:`~pesph.cooling.rates.RateTable`).
+* For each redshift node of the UV background table the ionisation equilibrium is solved once on a
+  (log n_H, log T) grid, and every quantity is re-gridded onto a uniform grid in log u (specific
+  internal energy) per n_H row, using u = 3 k T / (2 mu m_p). This "node table" holds, per n_H^2,
+  the primordial net cooling (photoheating subtracted, Compton excluded) and each metal channel,
+  plus x_e, T, mu and the ion fractions.
+* At a given z the two bracketing node tables are blended linearly in log(1+z) and Compton
+  cooling is added exactly for that z (it is linear in n_e and T). The blend is cached, so all
+  particle batches of one time-step share it.
+* A particle's rate is then a bilinear gather (log n_H, log u) - O(1) and branch-free - and the
+  backward-Euler update u_new = u_old - dt Lambda(u_new) / rho is solved per particle by a
+  vectorised galloping search over the u nodes followed by bisection and an Illinois iteration
+  inside the bracketing cell.
+
+Units: cgs and physical throughout (n_H [cm^-3], rho [g cm^-3], u [erg g^-1], dt [s], rates per
+volume [erg cm^-3 s^-1], per mass [erg g^-1 s^-1]). Comoving codes must convert first (see
+:func:`physical_density` and docs/cooling.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import OrderedDict
+
+import numpy as np
+
+from . import constants as c
+from .config import CoolingConfig
+from .errors import CoolingInputError
+from .metals import (CloudyPhotoionised, MetalSource, SD93CIE, Wiersma09CIE,
+                     Wiersma09Elements)
+from .network import (EquilibriumState, default_rate_table, mean_molecular_weight,
+                      solve_equilibrium)
+from .rates import compton_coefficient
+from .uvb import PhotoRates, UVBackground
+
+# grid of the node tables
+LOG_NH_MIN, LOG_NH_MAX, DLOG_NH = -10.0, 4.0, 0.1
+LOG_T_MIN, LOG_T_MAX, DLOG_T = 0.5, 9.5, 0.005   # equilibrium solve grid
+LOG_T_TAB_MIN, LOG_T_TAB_MAX = 1.0, 9.0          # temperature range covered by the u grid
+DLOG_U = 0.01
+
+
+def physical_density(rho_comoving, a):
+    """Physical density from a comoving one: ``rho_phys = rho_com / a^3`` (same units)."""
+    return np.asarray(rho_comoving, dtype=float) / np.asarray(a, dtype=float) ** 3
+
+
+def u_from_T(T, mu):
+    """Specific internal energy [erg g^-1] of an ideal monatomic gas: u = 3 k T / (2 mu m_p)."""
+    return 1.5 * c.K_B * np.asarray(T, dtype=float) / (np.asarray(mu, dtype=float) * c.M_P)
+
+
+def T_from_u(u, mu):
+    """Temperature [K] from specific internal energy u [erg g^-1] and mu [m_p]."""
+    return np.asarray(u, dtype=float) * np.asarray(mu, dtype=float) * c.M_P / (1.5 * c.K_B)
+
+
+@dataclasses.dataclass
+class CoolingRates(EquilibriumState):
+    """Result of :meth:`CoolingModel.rates` (arrays broadcast to the input shape).
+
+    The fields are those of :class:`~pesph.cooling.network.EquilibriumState`. Rates per unit
+    volume [erg cm^-3 s^-1], physical. ``cooling`` has the KWH96 processes and ``metals`` (net
+    metal cooling where positive); ``heating`` has the photoheating terms and ``metals`` (net
+    metal heating where the CLOUDY table gives net heating).
+    """
+
+    @property
+    def net_cooling(self):
+        """Cooling minus heating [erg cm^-3 s^-1]."""
+        return self.total_cooling - self.total_heating
+
+    @property
+    def Lambda_net(self):
+        """Net cooling normalised by n_H^2 [erg cm^3 s^-1] (the usual Lambda/n_H^2)."""
+        return self.net_cooling / self.nH ** 2
+
+
+class _NodeTable:
+    """Equilibrium tables on the (log n_H, log u) grid at one UVB redshift node."""
+
+    __slots__ = ("prim", "metals", "x_e", "T", "x_HI", "x_HeI", "x_HeII", "x_HeIII",
+                 "logu_floor")
+
+
+class CoolingModel:
+    """Cooling and heating of gas particles (KWH96 network + UVB + metal lines).
+
+    Parameters
+    ----------
+    config : CoolingConfig or mapping or None
+        Configuration (defaults: HM12 background, no metals).
+    """
+
+    def __init__(self, config: CoolingConfig | dict | None = None):
+        if config is None:
+            config = CoolingConfig()
+        elif not isinstance(config, CoolingConfig):
+            config = CoolingConfig.from_dict(config)
+        self.config = config
+        self.Y = config.helium_mass_fraction
+        self.X_H = 1.0 - self.Y
+        self.uvb = UVBackground(config.uvb, above_zmax=config.uvb_above_zmax,
+                                reionisation_redshift=config.reionisation_redshift,
+                                tables_path=config.tables_path)
+        self.metal_source = self._make_metals(config)
+        self.rate_table = default_rate_table()
+        # grids
+        self.lognH = np.arange(LOG_NH_MIN, LOG_NH_MAX + 0.5 * DLOG_NH, DLOG_NH)
+        self.logT_solve = np.arange(LOG_T_MIN, LOG_T_MAX + 0.5 * DLOG_T, DLOG_T)
+        mu_max = float(mean_molecular_weight(0.0, self.Y))
+        mu_min = float(mean_molecular_weight(1.0 + 2.0 * self.Y / (4 * (1 - self.Y)), self.Y))
+        lu0 = np.log10(u_from_T(10.0 ** LOG_T_TAB_MIN, mu_max))
+        lu1 = np.log10(u_from_T(10.0 ** LOG_T_TAB_MAX, mu_min))
+        nu = int(np.ceil((lu1 - lu0) / DLOG_U)) + 1
+        self.logu = lu0 + DLOG_U * np.arange(nu)
+        self.u_nodes = 10.0 ** self.logu
+        self._nodes: OrderedDict = OrderedDict()
+        self._cache_z = None
+        self._cache = None
+        self.nchan = len(self.metal_source.channels) if self.metal_source else 0
+
+    # ------------------------------------------------------------------ construction helpers
+    @staticmethod
+    def _make_metals(cfg) -> MetalSource | None:
+        if cfg.metals == "none":
+            return None
+        if cfg.metals == "cie":
+            return SD93CIE(cfg.tables_path) if cfg.cie_table == "sd93" else Wiersma09CIE(
+                cfg.tables_path)
+        if cfg.metals == "photoionised":
+            return CloudyPhotoionised(cfg.tables_path, path=cfg.photoionised_table)
+        return Wiersma09Elements(cfg.wiersma09_path, Y=cfg.helium_mass_fraction)
+
+    def _segment(self, z):
+        """Node keys and blend weight for redshift z: (key_a, key_b, w)."""
+        if self.uvb.table is None or not self.uvb.is_on(z):
+            return "off", "off", 0.0
+        x = np.log10(1.0 + max(float(z), 0.0))
+        xs = self.uvb._x
+        if x >= xs[-1]:
+            return len(xs) - 1, len(xs) - 1, 0.0
+        i = int(np.clip(np.searchsorted(xs, x, side="right") - 1, 0, len(xs) - 2))
+        return i, i + 1, float((x - xs[i]) / (xs[i + 1] - xs[i]))
+
+    def _node(self, key) -> _NodeTable:
+        if key in self._nodes:
+            self._nodes.move_to_end(key)
+            return self._nodes[key]
+        if key == "off":
+            photo = PhotoRates.zero()
+            z_node = 0.0 if self.uvb.table is None else min(self.uvb.z_max,
+                                                           self.config.reionisation_redshift
+                                                           or np.inf)
+            uvb_on = False
+        else:
+            row = self.uvb.table[key]
+            photo = PhotoRates(*row[1:])
+            z_node = float(10.0 ** row[0] - 1.0)
+            uvb_on = True
+        tab = self._build_node(photo, z_node, uvb_on)
+        self._nodes[key] = tab
+        while len(self._nodes) > 4:  # keep memory bounded (~10 MB per node)
+            self._nodes.popitem(last=False)
+        return tab
+
+    def _build_node(self, photo, z_node, uvb_on) -> _NodeTable:
+        nH = 10.0 ** self.lognH
+        T = 10.0 ** self.logT_solve
+        st = solve_equilibrium(nH[:, None], T[None, :], photo, z=z_node, Y=self.Y,
+                               rate_table=self.rate_table, T_cmb0=self.config.T_cmb0)
+        prim = (st.total_cooling - st.cooling["compton"] - st.total_heating) / nH[:, None] ** 2
+        x_e = st.n_e / nH[:, None]
+        logU = np.log10(u_from_T(T[None, :], st.mu))
+        fields = [prim, x_e, st.x_HI, st.x_HeI, st.x_HeII, st.x_HeIII]
+        nn, nu = len(nH), len(self.logu)
+        out = [np.empty((nn, nu)) for _ in fields]
+        idx = np.arange(len(T), dtype=float)
+        floor_pos = np.empty(nn)
+        for r in range(nn):
+            # u(T) is monotone at fixed n_H because mu never increases with T in equilibrium
+            lu = np.maximum.accumulate(logU[r])
+            pos = np.interp(self.logu, lu, idx)
+            i = np.minimum(pos.astype(np.intp), len(T) - 2)
+            w = pos - i
+            for f, o in zip(fields, out):
+                o[r] = f[r, i] * (1 - w) + f[r, i + 1] * w
+            floor_pos[r] = np.interp(np.log10(self.config.temperature_floor), self.logT_solve, lu)
+        tab = _NodeTable()
+        tab.prim, tab.x_e, tab.x_HI, tab.x_HeI, tab.x_HeII, tab.x_HeIII = out
+        mu = mean_molecular_weight(tab.x_e, self.Y)
+        tab.T = T_from_u(self.u_nodes[None, :], mu)  # exactly consistent with the u grid
+        tab.logu_floor = floor_pos
+        if self.metal_source is not None:
+            tab.metals = self.metal_source.per_nH2(nH[:, None], tab.T, tab.x_e, z_node, uvb_on)
+        else:
+            tab.metals = np.zeros((0, nn, nu))
+        return tab
+
+    # ------------------------------------------------------------------ per-redshift tables
+    def _tables(self, z):
+        """Blended hot tables at redshift z (cached for repeated calls at the same z)."""
+        z = float(z)
+        if self._cache_z == z:
+            return self._cache
+        ka, kb, w = self._segment(z)
+        A = self._node(ka)
+        B = self._node(kb) if kb != ka else A
+
+        def blend(name):
+            a, b = getattr(A, name), getattr(B, name)
+            return a if w == 0.0 else (1 - w) * a + w * b
+
+        x_e, T = blend("x_e"), blend("T")
+        nH = 10.0 ** self.lognH
+        T_cmb = self.config.T_cmb0 * (1.0 + z)
+        # Compton per n_H (not n_H^2): Lambda_C / n_H = coef (T - T_CMB) x_e, exact at this z
+        compton = compton_coefficient(z, self.config.T_cmb0) * (T - T_cmb) * x_e
+        chans = [blend("prim"), compton] + list(blend("metals"))
+        hot = np.ascontiguousarray(np.stack(chans, axis=-1))  # (nn, nu, K)
+        cache = {
+            "hot": hot,
+            "flat": tuple(np.ascontiguousarray(ch).ravel() for ch in chans), "x_e": x_e, "T": T,
+            "x_HI": blend("x_HI"), "x_HeI": blend("x_HeI"), "x_HeII": blend("x_HeII"),
+            "x_HeIII": blend("x_HeIII"), "logu_floor": blend("logu_floor"), "z": z,
+            "uvb_on": ka != "off",
+        }
+        self._cache_z, self._cache = z, cache
+        return cache
+
+    # ------------------------------------------------------------------ particle coefficients
+    def _prep(self, rho, z, Z, abundances):
+        """n_H index/weight and the per-mass channel coefficients of each particle."""
+        rho = np.asarray(rho, dtype=float)
+        if np.any(~(rho > 0)):
+            raise CoolingInputError("rho_phys_cgs: densities must be positive and finite")
+        nH = self.X_H * rho / c.M_P
+        xn = (np.log10(nH) - LOG_NH_MIN) / DLOG_NH
+        xn = np.clip(xn, 0.0, len(self.lognH) - 1.000001)  # clamp: see docs (rates saturate)
+        i_n = xn.astype(np.intp)
+        w_n = xn - i_n
+        K = 2 + self.nchan
+        coef = np.empty((K,) + nH.shape)
+        coef[0] = nH * nH / rho
+        coef[1] = nH / rho
+        if self.nchan:
+            Z = np.broadcast_to(np.asarray(Z if Z is not None else 0.0, dtype=float), nH.shape)
+            f = self.metal_source.factors(Z.ravel(), abundances, self.X_H).reshape(
+                (self.nchan,) + nH.shape)
+            coef[2:] = f * coef[0]
+        cA = np.moveaxis(coef * (1.0 - w_n), 0, -1)
+        cB = np.moveaxis(coef * w_n, 0, -1)
+        return nH, i_n, w_n, cA, cB
+
+    def _lam_nodes(self, flat, nu, i_n, j, cA, cB):
+        """Net cooling per unit mass [erg g^-1 s^-1] at u node j (n_H-interpolated).
+
+        ``flat`` is the tuple of per-channel 1-D tables; 1-D ``take`` is the cheapest gather.
+        """
+        base = i_n * nu + j
+        up = base + nu
+        out = None
+        for k, t in enumerate(flat):
+            v = t.take(base) * cA[:, k] + t.take(up) * cB[:, k]
+            out = v if out is None else out + v
+        return out
+
+    def _xu(self, u):
+        return (np.log10(u) - self.logu[0]) / DLOG_U
+
+    def _flat_inputs(self, u, rho, Z, abundances):
+        u = np.asarray(u, dtype=float)
+        rho = np.asarray(rho, dtype=float)
+        shape = np.broadcast_shapes(u.shape, rho.shape, np.shape(Z))
+        u = np.broadcast_to(u, shape).ravel()
+        rho = np.broadcast_to(rho, shape).ravel()
+        Zb = np.broadcast_to(np.asarray(Z, float), shape).ravel()
+        ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float), shape).ravel()
+                                          for k, v in abundances.items()}
+        return shape, u, rho, Zb, ab
+
+    def net_cooling_rate(self, u, rho_phys_cgs, z, Z=0.0, abundances=None):
+        """Net cooling rate per unit mass, Lambda_net / rho [erg g^-1 s^-1] (positive = cooling).
+
+        Table-based (bilinear in log n_H, log u) at the kernel density. u [erg g^-1] and
+        rho [g cm^-3] physical; Z total metal mass fraction. Above the table top (T ~ 1e9 K) the
+        rate is continued as u^1/2 (free-free).
+        """
+        shape, u, rho, Zb, ab = self._flat_inputs(u, rho_phys_cgs, Z, abundances)
+        tab = self._tables(z)
+        _, i_n, _, cA, cB = self._prep(rho, z, Zb, ab)
+        nu = len(self.logu)
+        x = np.clip(self._xu(u), 0.0, nu - 1.000001)
+        j = x.astype(np.intp)
+        wj = x - j
+        l0 = self._lam_nodes(tab["flat"], nu, i_n, j, cA, cB)
+        l1 = self._lam_nodes(tab["flat"], nu, i_n, j + 1, cA, cB)
+        lam = l0 + wj * (l1 - l0)
+        top = u > self.u_nodes[-1]
+        if np.any(top):
+            lam = np.where(top, lam * np.sqrt(u / self.u_nodes[-1]), lam)
+        return lam.reshape(shape)
+
+    # ------------------------------------------------------------------ public API
+    def rates(self, nH, T, z, Z=0.0, abundances=None) -> CoolingRates:
+        """Ionisation state and every heating/cooling rate at (n_H, T, z) - direct solve.
+
+        Parameters
+        ----------
+        nH : array_like
+            Physical hydrogen number density [cm^-3].
+        T : array_like
+            Temperature [K].
+        z : float
+            Redshift (UVB and CMB).
+        Z : array_like
+            Total metal mass fraction (absolute, e.g. 0.0129 for the W09 Sun).
+        abundances : dict, optional
+            Mass fractions ``{"C": ..., "O": ..., "Si": ..., "Fe": ...}`` (used by ``wiersma09``).
+
+        Returns
+        -------
+        CoolingRates
+            Per-process rates [erg cm^-3 s^-1], n_e [cm^-3], ion fractions and mu. This path
+            solves the equilibrium exactly at the requested z (no table blending); it is meant for
+            diagnostics and plots, not for the per-step particle update.
+        """
+        nH, T = np.broadcast_arrays(np.asarray(nH, float), np.asarray(T, float))
+        if np.any(~(nH > 0)) or np.any(~(T > 0)):
+            raise CoolingInputError("nH, T: must be positive and finite")
+        photo = self.uvb.rates(z)
+        st = solve_equilibrium(nH, T, photo, z=z, Y=self.Y, rate_table=self.rate_table,
+                               T_cmb0=self.config.T_cmb0)
+        cooling = dict(st.cooling)
+        heating = dict(st.heating)
+        if self.metal_source is not None:
+            Zb = np.broadcast_to(np.asarray(Z, float), nH.shape)
+            f = self.metal_source.factors(Zb.ravel(), abundances, self.X_H)
+            L = self.metal_source.per_nH2(nH.ravel(), T.ravel(), (st.n_e / nH).ravel(), z,
+                                          not photo.is_zero)
+            net = (f * L).sum(axis=0).reshape(nH.shape) * nH ** 2
+            cooling["metals"] = np.maximum(net, 0.0)
+            heating["metals"] = np.maximum(-net, 0.0)
+        return CoolingRates(nH=nH, T=T, n_e=st.n_e, x_HI=st.x_HI, x_HII=st.x_HII,
+                            x_HeI=st.x_HeI, x_HeII=st.x_HeII, x_HeIII=st.x_HeIII, mu=st.mu,
+                            cooling=cooling, heating=heating)
+
+    def nH_from_rho(self, rho_phys_cgs):
+        """Hydrogen number density [cm^-3] n_H = X_H rho / m_p (X_H = 1 - Y; KWH96 §3)."""
+        return self.X_H * np.asarray(rho_phys_cgs, float) / c.M_P
+
+    def rho_from_nH(self, nH):
+        """Physical mass density [g cm^-3] for hydrogen number density n_H [cm^-3]."""
+        return np.asarray(nH, float) * c.M_P / self.X_H
+
+    def temperature(self, u, rho_phys_cgs, z):
+        """Equilibrium temperature [K] of gas with specific energy u [erg g^-1] (table)."""
+        return self._state_from_u(u, rho_phys_cgs, z, "T")
+
+    def mu(self, u, rho_phys_cgs, z):
+        """Mean molecular weight [m_p] at (u, rho, z), from the equilibrium tables."""
+        return mean_molecular_weight(self._state_from_u(u, rho_phys_cgs, z, "x_e"), self.Y)
+
+    def _state_from_u(self, u, rho, z, name):
+        tab = self._tables(z)
+        nH = self.nH_from_rho(rho)
+        u, nH = np.broadcast_arrays(np.asarray(u, float), nH)
+        xn = np.clip((np.log10(nH) - LOG_NH_MIN) / DLOG_NH, 0.0, len(self.lognH) - 1.000001)
+        i = xn.astype(np.intp)
+        wi = xn - i
+        nu = len(self.logu)
+        xu = np.clip(self._xu(u), 0.0, nu - 1.000001)
+        j = xu.astype(np.intp)
+        wj = xu - j
+        t = tab[name]
+        v = ((1 - wi) * ((1 - wj) * t[i, j] + wj * t[i, j + 1])
+             + wi * ((1 - wj) * t[i + 1, j] + wj * t[i + 1, j + 1]))
+        if name == "T":  # above the table: fully ionised, T proportional to u
+            top = u > self.u_nodes[-1]
+            v = np.where(top, v * u / self.u_nodes[-1], v)
+        return v
+
+    def internal_energy(self, T, rho_phys_cgs, z):
+        """Specific internal energy [erg g^-1] of equilibrium gas at temperature T [K]."""
+        st = solve_equilibrium(self.nH_from_rho(rho_phys_cgs), T, self.uvb.rates(z), z=z,
+                               Y=self.Y, rate_table=self.rate_table)
+        return u_from_T(st.T, st.mu)
+
+    def u_floor(self, rho_phys_cgs, z):
+        """Specific energy [erg g^-1] of the temperature floor at density rho (physical)."""
+        tab = self._tables(z)
+        xn = np.clip((np.log10(self.nH_from_rho(rho_phys_cgs)) - LOG_NH_MIN) / DLOG_NH, 0.0,
+                     len(self.lognH) - 1.000001)
+        i = xn.astype(np.intp)
+        w = xn - i
+        lf = tab["logu_floor"]
+        return 10.0 ** ((1 - w) * lf[i] + w * lf[i + 1])
+
+    def cooling_time(self, u, rho_phys_cgs, z, Z=0.0, abundances=None):
+        """Cooling time t_cool = u / (Lambda_net / rho) [s]; +inf where the gas is net heated.
+
+        u [erg g^-1] and rho [g cm^-3] physical; Z total metal mass fraction.
+        """
+        u = np.asarray(u, float)
+        lam = self.net_cooling_rate(u, rho_phys_cgs, z, Z, abundances)
+        with np.errstate(divide="ignore"):
+            return np.where(lam > 0, u / np.where(lam > 0, lam, 1.0), np.inf)
+
+    def cooling_timestep(self, u, rho_phys_cgs, z, Z=0.0, abundances=None):
+        """Time-step limit [s]: ``cooling_timestep * t_cool`` (inf when disabled or heating)."""
+        f = self.config.cooling_timestep
+        if f is None:
+            return np.full(np.shape(u), np.inf)
+        return f * self.cooling_time(u, rho_phys_cgs, z, Z, abundances)
+
+    def equilibrium_temperature(self, nH, z, Z=0.0, abundances=None, chunk=2048):
+        """Temperature [K] where heating balances cooling (the highest such T; it is stable).
+
+        Where the gas cools at all tabulated temperatures (no background), the temperature
+        floor is returned. nH physical [cm^-3]; Z total metal mass fraction.
+        """
+        nH = np.atleast_1d(np.asarray(nH, float))
+        shape = nH.shape
+        nH = nH.ravel()
+        Zb = np.broadcast_to(np.asarray(Z, float), shape).ravel()
+        ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float), shape).ravel()
+                                          for k, v in abundances.items()}
+        rho = self.rho_from_nH(nH)
+        tab = self._tables(z)
+        nu = len(self.logu)
+        out = np.empty(nH.size)
+        for s in range(0, nH.size, chunk):
+            sl = slice(s, s + chunk)
+            _, i_n, w_n, cA, cB = self._prep(rho[sl], z, Zb[sl],
+                                             None if ab is None else {k: v[sl] for k, v in
+                                                                       ab.items()})
+            hot = tab["hot"]
+            lam = (np.einsum("njk,nk->nj", hot[i_n], cA) + np.einsum("njk,nk->nj",
+                                                                      hot[i_n + 1], cB))
+            heat = lam < 0
+            has = heat.any(axis=1)
+            jlast = nu - 1 - np.argmax(heat[:, ::-1], axis=1)   # highest heated node
+            jlast = np.minimum(jlast, nu - 2)
+            r = np.arange(lam.shape[0])
+            l0, l1 = lam[r, jlast], lam[r, jlast + 1]
+            frac = np.where(l1 > l0, -l0 / np.where(l1 > l0, l1 - l0, 1.0), 0.0)
+            u_eq = 10.0 ** (self.logu[jlast] + frac * DLOG_U)
+            T_eq = self._state_from_u(u_eq, rho[sl], z, "T")
+            out[sl] = np.where(has, np.maximum(T_eq, self.config.temperature_floor),
+                               self.config.temperature_floor)
+        return out.reshape(shape)
+
+    # ------------------------------------------------------------------ implicit update
+    def update_energy(self, u, rho_phys_cgs, dt_s, z, Z=0.0, abundances=None,
+                      return_radiated=False):
+        """Backward-Euler update of the specific thermal energy over a time-step.
+
+        Solves ``u_new = u_old - dt Lambda_net(u_new, rho) / rho`` for every particle (KWH96 §5
+        style implicit integration; physics notes §8), with Lambda_net the net cooling per unit
+        volume (photoheating, Compton and metals included) at the *kernel* (mass) density, as the
+        seed paper prescribes for cooling (Huang et al. 2019 §4.2). The root nearest to u_old in
+        the direction of the net rate is found by a vectorised galloping search over the u grid
+        (so long time-steps land on the first equilibrium instead of overshooting), bisection to
+        one cell and an Illinois iteration in it. The result is limited below by the temperature
+        floor.
+
+        Parameters
+        ----------
+        u : array_like
+            Specific internal energy at the start of the step [erg g^-1], physical.
+        rho_phys_cgs : array_like
+            Kernel mass density [g cm^-3], physical.
+        dt_s : array_like
+            Time-step [s] (>= 0).
+        z : float
+            Redshift of the step (use the step's midpoint or start; one value per call).
+        Z : array_like
+            Total metal mass fraction.
+        abundances : dict, optional
+            Element mass fractions for ``wiersma09`` (keys C, O, Si, Fe).
+        return_radiated : bool
+            If True also return the energy per unit mass removed by net cooling, dt Lambda/rho
+            [erg g^-1] evaluated at the solution (positive = radiated).
+
+        Returns
+        -------
+        u_new : ndarray
+            Specific internal energy at the end of the step [erg g^-1].
+        """
+        u0 = np.asarray(u, dtype=float)
+        shape = u0.shape
+        u0 = u0.ravel()
+        rho = np.broadcast_to(np.asarray(rho_phys_cgs, float), shape).ravel()
+        dt = np.broadcast_to(np.asarray(dt_s, float), shape).ravel()
+        if np.any(~(u0 > 0)) or np.any(~np.isfinite(u0)):
+            raise CoolingInputError("u: specific energies must be positive and finite")
+        if np.any(~(dt >= 0)) or np.any(~np.isfinite(dt)):
+            raise CoolingInputError("dt_s: time-steps must be non-negative and finite")
+        Zb = np.broadcast_to(np.asarray(Z, float), shape).ravel()
+        ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float), shape).ravel()
+                                          for k, v in abundances.items()}
+        tab = self._tables(z)
+        nH, i_n, w_n, cA, cB = self._prep(rho, z, Zb, ab)
+        flat = tab["flat"]
+        nu = len(self.logu)
+        lf = tab["logu_floor"]
+        logu_floor = (1 - w_n) * lf[i_n] + w_n * lf[i_n + 1]
+        u_fl = 10.0 ** logu_floor
+        u_top = self.u_nodes[-1]
+        ustart = np.maximum(u0, u_fl)
+        dt_rem = dt.copy()
+
+        # particles above the table top: free-free-like Lambda ~ u^1/2, integrated exactly
+        top = ustart >= u_top * (1 - 1e-12)
+        if np.any(top):
+            it = np.nonzero(top)[0]
+            lam_top = self._lam_nodes(flat, nu, i_n[it], np.full(it.size, nu - 1), cA[it], cB[it])
+            lam_top = np.maximum(lam_top, 0.0)
+            su = np.sqrt(ustart[it]) - 0.5 * lam_top * dt[it] / np.sqrt(u_top)
+            stays = su ** 2 >= u_top
+            t_reach = np.where(lam_top > 0, 2.0 * (np.sqrt(ustart[it]) - np.sqrt(u_top))
+                               * np.sqrt(u_top) / np.where(lam_top > 0, lam_top, 1.0), np.inf)
+            unew_top = np.where(stays, su ** 2, u_top * (1 - 1e-9))
+            ustart[it] = unew_top
+            dt_rem[it] = np.where(stays, 0.0, np.maximum(dt[it] - t_reach, 0.0))
+
+        u_new = ustart.copy()
+        act = np.nonzero(dt_rem > 0)[0]
+        if act.size:
+            u_new[act] = self._implicit_solve(ustart[act], dt_rem[act], i_n[act], cA[act],
+                                              cB[act], flat, nu)
+        u_new = np.maximum(u_new, u_fl)
+        if return_radiated:
+            return u_new.reshape(shape), (u0 - u_new).reshape(shape)
+        return u_new.reshape(shape)
+
+    def _g_nodes(self, flat, nu, i_n, j, cA, cB, uold, dt):
+        return self.u_nodes[j] - uold + dt * self._lam_nodes(flat, nu, i_n, j, cA, cB)
+
+    def _implicit_solve(self, uold, dt, i_n, cA, cB, flat, nu):
+        """Root of g(u) = u - u_old + dt Lambda(u) nearest u_old in the direction of -Lambda.
+
+        Lambda is piecewise linear in the grid coordinate x = (log u - log u_0)/Delta, so g is
+        smooth inside a cell; the bracketing cell is found first, then Newton steps safeguarded
+        by the bracket give the root to ~1e-12 relative.
+        """
+        n = uold.size
+        x0 = np.clip(self._xu(uold), 0.0, nu - 1.000001)
+        j0 = x0.astype(np.intp)
+        w0 = x0 - j0
+        L0 = self._lam_nodes(flat, nu, i_n, j0, cA, cB)
+        L1 = self._lam_nodes(flat, nu, i_n, j0 + 1, cA, cB)
+        lam_old = L0 + w0 * (L1 - L0)
+        down = lam_old > 0          # net cooling: u decreases
+        # the first node in the search direction is j0 (down) or j0 + 1 (up); its g is free
+        jstart = np.where(down, j0, j0 + 1)
+        g_start = self.u_nodes[jstart] - uold + dt * np.where(down, L0, L1)
+        first = np.where(down, g_start <= 0, g_start >= 0)
+        # cell and bracket [lo, hi] (continuous x) for every particle; default: first cell
+        cell = j0.copy()
+        lo = np.where(down, j0.astype(float), x0)
+        hi = np.where(down, x0, (j0 + 1).astype(float))
+        Lc0, Lc1 = L0, L1
+        rest = np.nonzero(~first & (lam_old != 0))[0]
+        out_edge = np.zeros(n, dtype=bool)
+        if rest.size:
+            cr, lr, hr, edge = self._search_cells(uold[rest], dt[rest], i_n[rest], cA[rest],
+                                                  cB[rest], flat, nu, jstart[rest], down[rest])
+            cell[rest], lo[rest], hi[rest] = cr, lr, hr
+            out_edge[rest] = edge
+            Lc0 = Lc0.copy()
+            Lc1 = Lc1.copy()
+            Lc0[rest] = self._lam_nodes(flat, nu, i_n[rest], cr, cA[rest], cB[rest])
+            Lc1[rest] = self._lam_nodes(flat, nu, i_n[rest], cr + 1, cA[rest], cB[rest])
+        # Newton iterations inside the cell, kept inside [lo, hi]
+        a = np.log(10.0) * DLOG_U
+        uc = self.u_nodes[cell]
+        dL = Lc1 - Lc0
+        t = np.clip(0.5 * (lo + hi) - cell, 0.0, 1.0)
+        tlo, thi = lo - cell, hi - cell
+        for _ in range(8):
+            e = uc * np.exp(a * t)
+            g = e - uold + dt * (Lc0 + t * dL)
+            dg = a * e + dt * dL
+            tn = t - g / np.where(dg != 0, dg, 1.0)
+            bad = ~((tn >= tlo) & (tn <= thi)) | (dg == 0)
+            # outside the bracket: fall back to bisection of the bracket
+            # in both directions g < 0 below the bracketed root and g > 0 above it
+            shrink_hi = g > 0
+            tlo = np.where(bad & ~shrink_hi, t, tlo)
+            thi = np.where(bad & shrink_hi, t, thi)
+            tn = np.where(bad, 0.5 * (tlo + thi), tn)
+            t = tn
+        u_new = uc * np.exp(a * t)
+        u_new = np.where(lam_old == 0, uold, u_new)
+        u_new = np.where(out_edge & down, self.u_nodes[0], u_new)
+        u_new = np.where(out_edge & ~down, self.u_nodes[-1], u_new)
+        return u_new
+
+    def _search_cells(self, uold, dt, i_n, cA, cB, flat, nu, jstart, down):
+        """Galloping search + bisection for the first node where g changes sign.
+
+        Returns the cell index, the bracket [lo, hi] in grid coordinates and a flag for
+        particles whose root lies beyond the grid edge.
+        """
+        n = uold.size
+        sgn = np.where(down, -1, 1)
+        jprev = jstart.copy()   # last node with the sign of g(u_old) (jstart has it)
+        jflip = np.full(n, -1, dtype=np.intp)
+        edge = np.zeros(n, dtype=bool)
+        live = np.arange(n)
+        off, step = 1, 1
+        while live.size:
+            jj = jstart[live] + sgn[live] * off
+            jj = np.clip(jj, 0, nu - 1)
+            g = self._g_nodes(flat, nu, i_n[live], jj, cA[live], cB[live], uold[live], dt[live])
+            flipped = np.where(down[live], g <= 0, g >= 0)
+            jflip[live[flipped]] = jj[flipped]
+            at_end = (jj == 0) | (jj == nu - 1)
+            nf = ~flipped
+            jprev[live[nf]] = jj[nf]
+            edge[live[nf & at_end]] = True
+            live = live[nf & ~at_end]
+            step *= 2
+            off += step
+        ok = np.nonzero(~edge)[0]
+        a, b = jprev[ok].copy(), jflip[ok].copy()
+        dn = down[ok]
+        while True:
+            m = np.nonzero(np.abs(b - a) > 1)[0]
+            if m.size == 0:
+                break
+            mid = (a[m] + b[m]) // 2
+            k = ok[m]
+            g = self._g_nodes(flat, nu, i_n[k], mid, cA[k], cB[k], uold[k], dt[k])
+            fl = np.where(dn[m], g <= 0, g >= 0)
+            b[m] = np.where(fl, mid, b[m])
+            a[m] = np.where(fl, a[m], mid)
+        cell = np.zeros(n, dtype=np.intp)
+        lo = np.zeros(n)
+        hi = np.zeros(n)
+        cell[ok] = np.minimum(a, b)
+        lo[ok] = cell[ok]
+        hi[ok] = cell[ok] + 1
+        e = np.nonzero(edge)[0]
+        cell[e] = np.where(down[e], 0, nu - 2)
+        lo[e] = cell[e]
+        hi[e] = cell[e] + 1
+        return cell, lo, hi, edge
