@@ -1,0 +1,1 @@
+"""Post-processing: friends-of-friends groups, matter power spectra, halo mass functions."""
