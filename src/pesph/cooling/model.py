@@ -121,6 +121,8 @@ class CoolingModel:
         self.logu = lu0 + DLOG_U * np.arange(nu)
         self.u_nodes = 10.0 ** self.logu
         self._nodes: OrderedDict = OrderedDict()
+        #: particles per chunk in update_energy (temporaries stay in cache)
+        self.chunk = 16384
         self._cache_z = None
         self._cache = None
         self.nchan = len(self.metal_source.channels) if self.metal_source else 0
@@ -253,8 +255,9 @@ class CoolingModel:
             f = self.metal_source.factors(Z.ravel(), abundances, self.X_H).reshape(
                 (self.nchan,) + nH.shape)
             coef[2:] = f * coef[0]
-        cA = np.moveaxis(coef * (1.0 - w_n), 0, -1)
-        cB = np.moveaxis(coef * w_n, 0, -1)
+        # (K, N) contiguous rows: the per-particle weights of the two bracketing n_H rows
+        cA = coef * (1.0 - w_n)
+        cB = coef * w_n
         return nH, i_n, w_n, cA, cB
 
     def _lam_nodes(self, flat, nu, i_n, j, cA, cB):
@@ -266,7 +269,7 @@ class CoolingModel:
         up = base + nu
         out = None
         for k, t in enumerate(flat):
-            v = t.take(base) * cA[:, k] + t.take(up) * cB[:, k]
+            v = t.take(base) * cA[k] + t.take(up) * cB[k]
             out = v if out is None else out + v
         return out
 
@@ -440,7 +443,7 @@ class CoolingModel:
                                              None if ab is None else {k: v[sl] for k, v in
                                                                        ab.items()})
             hot = tab["hot"]
-            lam = (np.einsum("njk,nk->nj", hot[i_n], cA) + np.einsum("njk,nk->nj",
+            lam = (np.einsum("njk,kn->nj", hot[i_n], cA) + np.einsum("njk,kn->nj",
                                                                       hot[i_n + 1], cB))
             heat = lam < 0
             has = heat.any(axis=1)
@@ -505,39 +508,51 @@ class CoolingModel:
         ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float), shape).ravel()
                                           for k, v in abundances.items()}
         tab = self._tables(z)
+        u_new = np.empty(u0.size)
+        # work in chunks that fit in cache: the solver is a long chain of elementwise numpy ops
+        ch = self.chunk
+        for s0 in range(0, u0.size, ch):
+            sl = slice(s0, s0 + ch)
+            u_new[sl] = self._update_chunk(tab, u0[sl], rho[sl], dt[sl], z, Zb[sl],
+                                           None if ab is None else {k: v[sl] for k, v in
+                                                                    ab.items()})
+        if return_radiated:
+            return u_new.reshape(shape), (u0 - u_new).reshape(shape)
+        return u_new.reshape(shape)
+
+    def _update_chunk(self, tab, u0, rho, dt, z, Zb, ab):
         nH, i_n, w_n, cA, cB = self._prep(rho, z, Zb, ab)
         flat = tab["flat"]
         nu = len(self.logu)
         lf = tab["logu_floor"]
-        logu_floor = (1 - w_n) * lf[i_n] + w_n * lf[i_n + 1]
-        u_fl = 10.0 ** logu_floor
+        u_fl = 10.0 ** ((1 - w_n) * lf[i_n] + w_n * lf[i_n + 1])
         u_top = self.u_nodes[-1]
         ustart = np.maximum(u0, u_fl)
-        dt_rem = dt.copy()
+        dt_rem = dt
 
         # particles above the table top: free-free-like Lambda ~ u^1/2, integrated exactly
         top = ustart >= u_top * (1 - 1e-12)
         if np.any(top):
+            dt_rem = dt.copy()
             it = np.nonzero(top)[0]
-            lam_top = self._lam_nodes(flat, nu, i_n[it], np.full(it.size, nu - 1), cA[it], cB[it])
+            lam_top = self._lam_nodes(flat, nu, i_n[it], np.full(it.size, nu - 1), cA[:, it],
+                                      cB[:, it])
             lam_top = np.maximum(lam_top, 0.0)
             su = np.sqrt(ustart[it]) - 0.5 * lam_top * dt[it] / np.sqrt(u_top)
             stays = su ** 2 >= u_top
             t_reach = np.where(lam_top > 0, 2.0 * (np.sqrt(ustart[it]) - np.sqrt(u_top))
                                * np.sqrt(u_top) / np.where(lam_top > 0, lam_top, 1.0), np.inf)
-            unew_top = np.where(stays, su ** 2, u_top * (1 - 1e-9))
-            ustart[it] = unew_top
+            ustart[it] = np.where(stays, su ** 2, u_top * (1 - 1e-9))
             dt_rem[it] = np.where(stays, 0.0, np.maximum(dt[it] - t_reach, 0.0))
 
-        u_new = ustart.copy()
         act = np.nonzero(dt_rem > 0)[0]
+        if act.size == ustart.size:
+            return np.maximum(self._implicit_solve(ustart, dt_rem, i_n, cA, cB, flat, nu), u_fl)
+        u_new = ustart.copy()
         if act.size:
-            u_new[act] = self._implicit_solve(ustart[act], dt_rem[act], i_n[act], cA[act],
-                                              cB[act], flat, nu)
-        u_new = np.maximum(u_new, u_fl)
-        if return_radiated:
-            return u_new.reshape(shape), (u0 - u_new).reshape(shape)
-        return u_new.reshape(shape)
+            u_new[act] = self._implicit_solve(ustart[act], dt_rem[act], i_n[act], cA[:, act],
+                                              cB[:, act], flat, nu)
+        return np.maximum(u_new, u_fl)
 
     def _g_nodes(self, flat, nu, i_n, j, cA, cB, uold, dt):
         return self.u_nodes[j] - uold + dt * self._lam_nodes(flat, nu, i_n, j, cA, cB)
@@ -546,10 +561,10 @@ class CoolingModel:
         """Root of g(u) = u - u_old + dt Lambda(u) nearest u_old in the direction of -Lambda.
 
         Lambda is piecewise linear in the grid coordinate x = (log u - log u_0)/Delta, so g is
-        smooth inside a cell; the bracketing cell is found first, then Newton steps safeguarded
-        by the bracket give the root to ~1e-12 relative.
+        smooth inside a cell (exponential plus linear). Once the bracketing cell is known, a
+        regula-falsi guess from the bracket ends and two Newton steps clipped to the bracket give
+        the root to ~1e-12 relative (the exponential's curvature over one 0.01-dex cell is small).
         """
-        n = uold.size
         x0 = np.clip(self._xu(uold), 0.0, nu - 1.000001)
         j0 = x0.astype(np.intp)
         w0 = x0 - j0
@@ -557,56 +572,57 @@ class CoolingModel:
         L1 = self._lam_nodes(flat, nu, i_n, j0 + 1, cA, cB)
         lam_old = L0 + w0 * (L1 - L0)
         down = lam_old > 0          # net cooling: u decreases
-        # the first node in the search direction is j0 (down) or j0 + 1 (up); its g is free
-        jstart = np.where(down, j0, j0 + 1)
-        g_start = self.u_nodes[jstart] - uold + dt * np.where(down, L0, L1)
-        first = np.where(down, g_start <= 0, g_start >= 0)
-        # cell and bracket [lo, hi] (continuous x) for every particle; default: first cell
-        cell = j0.copy()
-        lo = np.where(down, j0.astype(float), x0)
-        hi = np.where(down, x0, (j0 + 1).astype(float))
-        Lc0, Lc1 = L0, L1
+        un0 = self.u_nodes[j0]
+        un1 = self.u_nodes[j0 + 1]
+        # g at the first node in the search direction (j0 going down, j0 + 1 going up) is free
+        g0 = un0 - uold + dt * L0
+        g1 = un1 - uold + dt * L1
+        g_old = dt * lam_old
+        first = np.where(down, g0 <= 0, g1 >= 0)
+        # bracket [tlo, thi] in cell coordinates t = x - cell, with g(tlo) <= 0 <= g(thi)
+        cell = j0
+        tlo = np.where(down, 0.0, w0)
+        thi = np.where(down, w0, 1.0)
+        glo = np.where(down, g0, g_old)
+        ghi = np.where(down, g_old, g1)
+        Lc0, Lc1, uc, uc1 = L0, L1, un0, un1
         rest = np.nonzero(~first & (lam_old != 0))[0]
-        out_edge = np.zeros(n, dtype=bool)
+        edge = None
         if rest.size:
-            cr, lr, hr, edge = self._search_cells(uold[rest], dt[rest], i_n[rest], cA[rest],
-                                                  cB[rest], flat, nu, jstart[rest], down[rest])
-            cell[rest], lo[rest], hi[rest] = cr, lr, hr
-            out_edge[rest] = edge
-            Lc0 = Lc0.copy()
-            Lc1 = Lc1.copy()
-            Lc0[rest] = self._lam_nodes(flat, nu, i_n[rest], cr, cA[rest], cB[rest])
-            Lc1[rest] = self._lam_nodes(flat, nu, i_n[rest], cr + 1, cA[rest], cB[rest])
-        # Newton iterations inside the cell, kept inside [lo, hi]
+            cr, e = self._search_cells(uold[rest], dt[rest], i_n[rest], cA[:, rest],
+                                       cB[:, rest], flat, nu, np.where(down[rest], j0[rest],
+                                                                       j0[rest] + 1), down[rest])
+            cell = cell.copy()
+            cell[rest] = cr
+            Lc0, Lc1 = L0.copy(), L1.copy()
+            Lc0[rest] = self._lam_nodes(flat, nu, i_n[rest], cr, cA[:, rest], cB[:, rest])
+            Lc1[rest] = self._lam_nodes(flat, nu, i_n[rest], cr + 1, cA[:, rest], cB[:, rest])
+            uc, uc1 = self.u_nodes[cell], self.u_nodes[cell + 1]
+            tlo[rest], thi[rest] = 0.0, 1.0
+            glo[rest] = uc[rest] - uold[rest] + dt[rest] * Lc0[rest]
+            ghi[rest] = uc1[rest] - uold[rest] + dt[rest] * Lc1[rest]
+            edge = rest[e]
         a = np.log(10.0) * DLOG_U
-        uc = self.u_nodes[cell]
         dL = Lc1 - Lc0
-        t = np.clip(0.5 * (lo + hi) - cell, 0.0, 1.0)
-        tlo, thi = lo - cell, hi - cell
-        for _ in range(8):
+        den = ghi - glo
+        t = np.where(den > 0, tlo - glo * (thi - tlo) / np.where(den > 0, den, 1.0), tlo)
+        for _ in range(2):
             e = uc * np.exp(a * t)
             g = e - uold + dt * (Lc0 + t * dL)
             dg = a * e + dt * dL
-            tn = t - g / np.where(dg != 0, dg, 1.0)
-            bad = ~((tn >= tlo) & (tn <= thi)) | (dg == 0)
-            # outside the bracket: fall back to bisection of the bracket
-            # in both directions g < 0 below the bracketed root and g > 0 above it
-            shrink_hi = g > 0
-            tlo = np.where(bad & ~shrink_hi, t, tlo)
-            thi = np.where(bad & shrink_hi, t, thi)
-            tn = np.where(bad, 0.5 * (tlo + thi), tn)
-            t = tn
+            t = np.clip(t - g / np.where(dg != 0, dg, 1.0), tlo, thi)
         u_new = uc * np.exp(a * t)
         u_new = np.where(lam_old == 0, uold, u_new)
-        u_new = np.where(out_edge & down, self.u_nodes[0], u_new)
-        u_new = np.where(out_edge & ~down, self.u_nodes[-1], u_new)
+        if edge is not None and edge.size:
+            # no root inside the grid: the gas reaches the table edge (bottom: the floor)
+            u_new[edge] = np.where(down[edge], self.u_nodes[0], self.u_nodes[-1])
         return u_new
 
     def _search_cells(self, uold, dt, i_n, cA, cB, flat, nu, jstart, down):
         """Galloping search + bisection for the first node where g changes sign.
 
-        Returns the cell index, the bracket [lo, hi] in grid coordinates and a flag for
-        particles whose root lies beyond the grid edge.
+        Returns the index of the cell holding the root and a mask of particles whose root lies
+        beyond the grid edge (their cell is the edge cell).
         """
         n = uold.size
         sgn = np.where(down, -1, 1)
@@ -616,9 +632,9 @@ class CoolingModel:
         live = np.arange(n)
         off, step = 1, 1
         while live.size:
-            jj = jstart[live] + sgn[live] * off
-            jj = np.clip(jj, 0, nu - 1)
-            g = self._g_nodes(flat, nu, i_n[live], jj, cA[live], cB[live], uold[live], dt[live])
+            jj = np.clip(jstart[live] + sgn[live] * off, 0, nu - 1)
+            g = self._g_nodes(flat, nu, i_n[live], jj, cA[:, live], cB[:, live], uold[live],
+                              dt[live])
             flipped = np.where(down[live], g <= 0, g >= 0)
             jflip[live[flipped]] = jj[flipped]
             at_end = (jj == 0) | (jj == nu - 1)
@@ -637,18 +653,10 @@ class CoolingModel:
                 break
             mid = (a[m] + b[m]) // 2
             k = ok[m]
-            g = self._g_nodes(flat, nu, i_n[k], mid, cA[k], cB[k], uold[k], dt[k])
+            g = self._g_nodes(flat, nu, i_n[k], mid, cA[:, k], cB[:, k], uold[k], dt[k])
             fl = np.where(dn[m], g <= 0, g >= 0)
             b[m] = np.where(fl, mid, b[m])
             a[m] = np.where(fl, a[m], mid)
-        cell = np.zeros(n, dtype=np.intp)
-        lo = np.zeros(n)
-        hi = np.zeros(n)
+        cell = np.where(down, 0, nu - 2).astype(np.intp)
         cell[ok] = np.minimum(a, b)
-        lo[ok] = cell[ok]
-        hi[ok] = cell[ok] + 1
-        e = np.nonzero(edge)[0]
-        cell[e] = np.where(down[e], 0, nu - 2)
-        lo[e] = cell[e]
-        hi[e] = cell[e] + 1
-        return cell, lo, hi, edge
+        return cell, edge
