@@ -427,11 +427,11 @@ class CoolingModel:
         Where the gas cools at all tabulated temperatures (no background), the temperature
         floor is returned. nH physical [cm^-3]; Z total metal mass fraction.
         """
-        nH = np.atleast_1d(np.asarray(nH, float))
-        shape = nH.shape
-        nH = nH.ravel()
-        Zb = np.broadcast_to(np.asarray(Z, float), shape).ravel()
-        ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float), shape).ravel()
+        shape = np.shape(nH)
+        nH = np.atleast_1d(np.asarray(nH, float)).ravel()
+        Zb = np.broadcast_to(np.asarray(Z, float), nH.shape).ravel()
+        ab = None if not abundances else {k: np.broadcast_to(np.asarray(v, float),
+                                                             nH.shape).ravel()
                                           for k, v in abundances.items()}
         rho = self.rho_from_nH(nH)
         tab = self._tables(z)
