@@ -77,7 +77,8 @@ def _fill_nan_along_last(a):
     a = np.array(a, dtype=float)
     flat = a.reshape(-1, a.shape[-1])
     idx = np.arange(a.shape[-1])
-    for row in flat[np.isnan(flat).any(axis=1)]:
+    for r in np.nonzero(np.isnan(flat).any(axis=1))[0]:
+        row = flat[r]  # a view: edits go back into the table
         good = ~np.isnan(row)
         if good.sum() < 2:
             row[~good] = 0.0

@@ -298,8 +298,8 @@ class CoolingModel:
         tab = self._tables(z)
         _, i_n, _, cA, cB = self._prep(rho, z, Zb, ab)
         nu = len(self.logu)
-        x = np.clip(self._xu(u), 0.0, nu - 1.000001)
-        j = x.astype(np.intp)
+        x = np.clip(self._xu(u), 0.0, nu - 1.0)
+        j = np.minimum(x.astype(np.intp), nu - 2)
         wj = x - j
         l0 = self._lam_nodes(tab["flat"], nu, i_n, j, cA, cB)
         l1 = self._lam_nodes(tab["flat"], nu, i_n, j + 1, cA, cB)
@@ -377,8 +377,8 @@ class CoolingModel:
         i = xn.astype(np.intp)
         wi = xn - i
         nu = len(self.logu)
-        xu = np.clip(self._xu(u), 0.0, nu - 1.000001)
-        j = xu.astype(np.intp)
+        xu = np.clip(self._xu(u), 0.0, nu - 1.0)
+        j = np.minimum(xu.astype(np.intp), nu - 2)
         wj = xu - j
         t = tab[name]
         v = ((1 - wi) * ((1 - wj) * t[i, j] + wj * t[i, j + 1])
