@@ -56,17 +56,22 @@ def _cic_weights(pos, n_mesh, box_size):
 
 
 def _corners(i0, d, n):
-    """Yield (flat index, weight) for the 8 CIC corners."""
-    for ox in (0, 1):
-        wx = d[:, 0] if ox else 1.0 - d[:, 0]
-        ix = (i0[:, 0] + ox) % n
-        for oy in (0, 1):
-            wy = d[:, 1] if oy else 1.0 - d[:, 1]
-            iy = (i0[:, 1] + oy) % n
-            for oz in (0, 1):
-                wz = d[:, 2] if oz else 1.0 - d[:, 2]
-                iz = (i0[:, 2] + oz) % n
-                yield (ix * n + iy) * n + iz, wx * wy * wz
+    """Yield (flat index, weight) for the 8 CIC corners.
+
+    The per-axis wrapped indices (already scaled to flat strides) and weights are computed once,
+    so each corner costs two additions and two multiplications per particle.
+    """
+    ax = []
+    for c, stride in zip(range(3), (n * n, n, 1)):
+        lo = i0[:, c]
+        hi = lo + 1
+        hi[hi == n] = 0
+        ax.append(((lo * stride, 1.0 - d[:, c]), (hi * stride, d[:, c])))
+    for bx, wx in ax[0]:
+        for by, wy in ax[1]:
+            bxy, wxy = bx + by, wx * wy
+            for bz, wz in ax[2]:
+                yield bxy + bz, wxy * wz
 
 
 def cic_assign(pos, mass, n_mesh: int, box_size: float):
@@ -92,13 +97,20 @@ def cic_interpolate(field, pos, box_size: float):
     """CIC interpolation of a periodic mesh field (shape (n,n,n) or (c,n,n,n)) to positions."""
     field = np.asarray(field)
     scalar = field.ndim == 3
-    f = field.reshape(1 if scalar else field.shape[0], -1)
     n = field.shape[-1]
     i0, d = _cic_weights(pos, n, box_size)
-    out = np.zeros((f.shape[0], len(i0)))
+    if scalar:
+        f = field.reshape(-1)
+        out = np.zeros(len(i0))
+        for idx, w in _corners(i0, d, n):
+            out += f[idx] * w
+        return out
+    # components last, so one gather fetches all components of a node from contiguous memory
+    f = np.ascontiguousarray(field.reshape(field.shape[0], -1).T)
+    out = np.zeros((len(i0), f.shape[1]))
     for idx, w in _corners(i0, d, n):
-        out += f[:, idx] * w
-    return out[0] if scalar else out.T
+        out += f[idx] * w[:, None]
+    return out
 
 
 def mesh_wavenumbers(n_mesh: int, box_size: float):
