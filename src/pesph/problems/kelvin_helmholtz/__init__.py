@@ -1,0 +1,242 @@
+"""Kelvin-Helmholtz instability (seed section 3.1, Fig. 1; validation.md): ICs, metrics, plots.
+
+Runner contract: ``ic = make_ics(resolution, seed)``; run with ``params.yml`` to 2 tau_KH with
+snapshots every 0.1 tau_KH; for each snapshot ``metrics(snap, ic["params"])``; then
+``series_metrics(times, amplitudes, ic["params"])`` on the collected ``mode_amplitude`` values;
+``plot(snap, ic["params"], path)`` at tau_KH and 2 tau_KH (seed Fig. 1).
+
+Linear theory (Chandrasekhar 1961, section 101, incompressible vortex sheet): a mode of wavenumber
+k = 2 pi / lambda grows as exp(sigma t) with sigma = k v sqrt(rho_1 rho_2) / (rho_1 + rho_2) for
+relative velocity v; the seed's tau_KH (eq. 23) is 2 pi / sigma. The linear eigenfunction of the
+normal velocity decays away from the interface as exp(-k |d|).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from pesph.ics.generators import make_kelvin_helmholtz
+from pesph.problems.common import default_h, deposit_2d, metric, new_figure, save_figure
+
+NAME = "kelvin_helmholtz"
+PARAMS_FILE = Path(__file__).with_name("params.yml")
+
+#: Provisional thresholds: fitted linear growth rate within 30 % of linear theory (SPH with a
+#: smooth, finite-thickness interface grows somewhat slower than a vortex sheet).
+TOLERANCES = {"growth_rate": 0.3}
+
+
+def make_ics(resolution: float = 1.0, seed: int = 0, **kwargs) -> dict:
+    """Initial conditions; see :func:`pesph.ics.generators.make_kelvin_helmholtz`."""
+    return make_kelvin_helmholtz(resolution=resolution, seed=seed, **kwargs)
+
+
+def _interface_distance(pos: np.ndarray, params: Mapping, box_normal: float) -> np.ndarray:
+    """Signed-free distance of each particle to the nearest interface along the normal axis."""
+    xn = np.asarray(pos)[:, params["normal_axis"]]
+    d = np.full(len(xn), np.inf)
+    for x_int in params["interfaces"]:
+        dd = xn - x_int
+        dd -= box_normal * np.round(dd / box_normal)
+        d = np.minimum(d, np.abs(dd))
+    return d
+
+
+def mode_amplitude(pos: np.ndarray, vel: np.ndarray, mass: np.ndarray, density: np.ndarray,
+                   params: Mapping, box_normal: float = 256.0) -> float:
+    """Amplitude of the seeded mode of the interface-normal velocity.
+
+    Least-squares projection of v_n (the velocity along ``params["normal_axis"]``) onto the linear
+    eigenmode e(d) [cos(k y), sin(k y)], with y along the flow, k = 2 pi / lambda and
+    e(d) = exp(-k d), d the distance to the nearest interface; volume weights V_i = m_i / rho_i
+    (a variant of McNally, Lyra & Passy 2012, eqs. 10-13, who weight by exp(-4 pi |d|) and h^2):
+
+        S = sum V e v_n sin(k y),  C = sum V e v_n cos(k y),  D = sum V e^2,
+        A = 2 sqrt(S^2 + C^2) / D.
+
+    A pure mode v_n = A_0 e(d) sin(k y + phi) gives A = A_0 exactly (on a uniform sampling).
+
+    Parameters
+    ----------
+    pos, vel : ndarray (N, 3)
+    mass, density : ndarray (N,)
+    params : mapping
+        ``ic["params"]`` (normal_axis, flow_axis, interfaces, wavelength).
+    box_normal : float
+        Box length along the normal axis (for the periodic distance).
+
+    Returns
+    -------
+    float
+        Mode amplitude in velocity units (km/s).
+    """
+    k = 2 * np.pi / params["wavelength"]
+    y = np.asarray(pos)[:, params["flow_axis"]]
+    vn = np.asarray(vel)[:, params["normal_axis"]]
+    vol = np.asarray(mass, float) / np.asarray(density, float)
+    e = np.exp(-k * _interface_distance(pos, params, box_normal))
+    s = np.sum(vol * e * vn * np.sin(k * y))
+    c = np.sum(vol * e * vn * np.cos(k * y))
+    d = np.sum(vol * e**2)
+    return float(2 * np.hypot(s, c) / d)
+
+
+def mixing_fraction(mass: np.ndarray, density: np.ndarray, u: np.ndarray, params: Mapping,
+                    gamma: float = 5.0 / 3.0, margin: float = 0.1) -> float:
+    """Mass fraction of gas with intermediate entropy (a mixing measure).
+
+    The entropic function A = (gamma - 1) u / rho^(gamma-1) of each particle is placed on the
+    scale x = (ln A - ln A_1) / (ln A_2 - ln A_1) between the two initial phases; gas with
+    ``margin`` < x < 1 - ``margin`` counts as mixed. 0 for the initial two-phase state (up to the
+    SPH smoothing of the interface), growing as the layers mix.
+    """
+    a = (gamma - 1) * np.asarray(u, float) / np.asarray(density, float) ** (gamma - 1)
+    x = (np.log(a) - np.log(params["A_1"])) / (np.log(params["A_2"]) - np.log(params["A_1"]))
+    mixed = (x > margin) & (x < 1 - margin)
+    mass = np.asarray(mass, float)
+    return float(mass[mixed].sum() / mass.sum())
+
+
+def linear_amplitude(t, a0: float, params: Mapping):
+    """Linear-theory amplitude a0 exp(sigma t), sigma = 2 pi / tau_KH (seed eq. 23)."""
+    return a0 * np.exp(params["growth_rate"] * np.asarray(t, dtype=float))
+
+
+def fit_growth_rate(times: Sequence[float], amplitudes: Sequence[float],
+                    t_min: float | None = None, t_max: float | None = None) -> float:
+    """Exponential growth rate from a least-squares fit of ln A(t) over [t_min, t_max].
+
+    Defaults: t_min = first time > 0, t_max = :func:`saturation_time` (linear phase only).
+    """
+    t = np.asarray(times, float)
+    a = np.asarray(amplitudes, float)
+    t_min = t[t > 0].min() if t_min is None else t_min
+    t_max = saturation_time(t, a) if t_max is None else t_max
+    sel = (t >= t_min) & (t <= t_max) & (a > 0)
+    if sel.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(t[sel], np.log(a[sel]), 1)[0])
+
+
+def saturation_time(times: Sequence[float], amplitudes: Sequence[float],
+                    fraction: float = 0.9) -> float:
+    """Saturation-time estimator: the first time A(t) reaches ``fraction`` of its maximum.
+
+    The mode grows exponentially, then saturates as the billows roll up and the amplitude stops
+    growing (or falls); the first crossing of 90 % of the maximum is robust to noise after
+    saturation, unlike the time of the maximum itself.
+    """
+    t = np.asarray(times, float)
+    a = np.asarray(amplitudes, float)
+    return float(t[np.nonzero(a >= fraction * np.nanmax(a))[0][0]])
+
+
+def metrics(snap: Mapping, params: Mapping, time: float | None = None,
+            gamma: float = 5.0 / 3.0, a0: float | None = None) -> dict:
+    """Single-snapshot KH diagnostics: mode amplitude (vs linear theory if ``a0``) and mixing.
+
+    Parameters
+    ----------
+    snap : mapping
+        Snapshot: pos, vel, mass, density, u, [time].
+    params : mapping
+        ``ic["params"]``.
+    time : float, optional
+        Default ``snap["time"]``.
+    a0 : float, optional
+        Mode amplitude at t = 0 (from the initial snapshot); enables the linear-theory column.
+        The t = 0 amplitude of the seeded Gaussian-envelope perturbation is about 0.6 dv.
+    """
+    t = float(snap["time"] if time is None else time)
+    amp = mode_amplitude(snap["pos"], snap["vel"], snap["mass"], snap["density"], params)
+    out = {"problem": NAME, "time": t, "time_over_tau_KH": t / params["tau_KH"]}
+    if a0 is not None:
+        lin = float(linear_amplitude(t, a0, params))
+        out["mode_amplitude"] = metric(amp, lin, amp / lin - 1.0, None,
+                                       "v_n projected on the k = 2 pi/lambda eigenmode vs "
+                                       "a0 exp(sigma t) (valid only before saturation)")
+    else:
+        out["mode_amplitude"] = metric(amp, None, None, None, "v_n projected on the eigenmode")
+    out["mixing_fraction"] = metric(mixing_fraction(snap["mass"], snap["density"], snap["u"],
+                                                    params, gamma), None, None, None,
+                                    "mass fraction with 0.1 < x_entropy < 0.9")
+    return out
+
+
+def series_metrics(times: Sequence[float], amplitudes: Sequence[float], params: Mapping,
+                   mixing: Sequence[float] | None = None) -> dict:
+    """Time-series KH diagnostics: fitted growth rate vs linear theory, saturation time.
+
+    Parameters
+    ----------
+    times, amplitudes : sequences
+        Output times and :func:`mode_amplitude` values (include t = 0).
+    params : mapping
+        ``ic["params"]``.
+    mixing : sequence, optional
+        :func:`mixing_fraction` values at the same times (reported at the last time).
+    """
+    rate = fit_growth_rate(times, amplitudes)
+    sigma = params["growth_rate"]
+    t_sat = saturation_time(times, amplitudes)
+    out = {
+        "problem": NAME,
+        "growth_rate": metric(rate, sigma, rate / sigma - 1.0, TOLERANCES["growth_rate"],
+                              "ln A fit over the linear phase vs 2 pi / tau_KH"),
+        "saturation_time": metric(t_sat, params["tau_KH"], t_sat / params["tau_KH"], None,
+                                  "first time A >= 0.9 max A; error column = t_sat / tau_KH"),
+        "amplitude_growth": metric(float(np.max(amplitudes) / amplitudes[0]), None, None, None,
+                                   "max A / A(0)"),
+    }
+    if mixing is not None:
+        out["mixing_final"] = metric(float(mixing[-1]), None, None, None,
+                                     "mixed mass fraction at the last time")
+    return out
+
+
+def density_map(snap: Mapping, box, n_pix: int = 256) -> np.ndarray:
+    """Mean density through the slab: SPH-kernel projection along z divided by L_z.
+
+    Returns an (n_pix, n_pix) array indexed [x, y].
+    """
+    h = snap.get("h")
+    h = default_h(snap["mass"], snap["density"]) if h is None else np.asarray(h)
+    pos = np.asarray(snap["pos"])
+    sigma = deposit_2d(pos[:, 0], pos[:, 1], snap["mass"], h, (0, box[0], 0, box[1]),
+                       (n_pix, n_pix), periodic=True)
+    return sigma / box[2]
+
+
+def plot(snap: Mapping, params: Mapping, path, box=(256.0, 256.0, 8.0), n_pix: int = 256,
+         time: float | None = None, label: str = ""):
+    """Density map (seed Fig. 1 style), projected through the thin slab."""
+    t = float(snap["time"] if time is None else time)
+    rho = density_map(snap, box, n_pix)
+    fig, ax = new_figure(figsize=(5, 4.5))
+    im = ax.imshow(rho.T, origin="lower", extent=(0, box[0], 0, box[1]), cmap="viridis",
+                   vmin=0.8 * params["rho_2"], vmax=1.1 * params["rho_1"])
+    fig.colorbar(im, ax=ax, label=r"$\rho$ [$10^{10} M_\odot$ kpc$^{-3}$]")
+    ax.set_xlabel("x [kpc]")
+    ax.set_ylabel("y [kpc] (flow direction)")
+    ax.set_title(f"{label} t = {t / params['tau_KH']:.2f} " + r"$\tau_{KH}$")
+    save_figure(fig, path)
+
+
+def plot_series(times, amplitudes, params: Mapping, path, labels=None):
+    """Mode amplitude vs time (one or several runs) against linear theory."""
+    fig, ax = new_figure(figsize=(6, 4))
+    runs = [amplitudes] if np.ndim(amplitudes[0]) == 0 else amplitudes
+    time_runs = [times] * len(runs) if np.ndim(times[0]) == 0 else times
+    for i, (t, a) in enumerate(zip(time_runs, runs)):
+        t = np.asarray(t) / params["tau_KH"]
+        ax.semilogy(t, a, "o-", ms=3, label=(labels[i] if labels else None))
+    t0 = np.linspace(0, 2, 100)
+    ax.semilogy(t0, linear_amplitude(t0 * params["tau_KH"], runs[0][0], params), "k--",
+                label="linear theory")
+    ax.set_xlabel(r"$t / \tau_{KH}$")
+    ax.set_ylabel("mode amplitude [km/s]")
+    ax.legend()
+    save_figure(fig, path)
