@@ -463,8 +463,8 @@ class CoolingModel:
                       return_radiated=False):
         """Backward-Euler update of the specific thermal energy over a time-step.
 
-        Solves ``u_new = u_old - dt Lambda_net(u_new, rho) / rho`` for every particle (KWH96 §5
-        style implicit integration; physics notes §8), with Lambda_net the net cooling per unit
+        Solves ``u_new = u_old - dt Lambda_net(u_new, rho) / rho`` for every particle (physics
+        notes §8: implicit, bracketed), with Lambda_net the net cooling per unit
         volume (photoheating, Compton and metals included) at the *kernel* (mass) density, as the
         seed paper prescribes for cooling (Huang et al. 2019 §4.2). The root nearest to u_old in
         the direction of the net rate is found by a vectorised galloping search over the u grid

@@ -151,7 +151,7 @@ def solve_equilibrium(nH, T, photo: PhotoRates | None = None, z: float = 0.0, Y:
     EquilibriumState
         Electron density, ion fractions, mu and rates per unit volume (erg cm^-3 s^-1). Cooling
         terms follow KWH96 Table 2; photoheating is ``n_H0 eps_H0 + n_He0 eps_He0 +
-        n_He+ eps_He+`` (KWH96 eq. 41 region; physics notes §8); Compton cooling off the CMB is
+        n_He+ eps_He+`` (KWH96 §3; physics notes §8); Compton cooling off the CMB is
         ``4 sigma_T a T_CMB^4 k (T - T_CMB) n_e / (m_e c)`` (KWH96 Table 2).
     """
     nH, T = np.broadcast_arrays(np.asarray(nH, dtype=float), np.asarray(T, dtype=float))

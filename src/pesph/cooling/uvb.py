@@ -3,7 +3,7 @@
 TREECOOL format (used by GADGET, MP-Gadget, GIZMO; the format is described in our own words in
 ``data/PROVENANCE.md``): plain text, seven whitespace-separated columns, increasing redshift:
 ``log10(1+z)  Gamma_HI  Gamma_HeI  Gamma_HeII [s^-1]  eps_HI  eps_HeI  eps_HeII [erg s^-1]``,
-the photoionisation rate per ion and the photoheating rate per ion (KWH96 eqs. 29-32 define them
+the photoionisation rate per ion and the photoheating rate per ion (KWH96 §3 defines them
 as integrals over the background J_nu). Rates are optically thin and physical.
 
 Between rows the rates are interpolated linearly in log10(rate) against log10(1+z) (as in the
