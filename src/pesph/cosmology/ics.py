@@ -79,7 +79,11 @@ def _zero_nyquist(field_k, n):
 @dataclass
 class LPTFields:
     """Lagrangian fields on the grid at unit growth (D1 = 1): delta(q), psi1 = -grad phi1 and
-    grad phi2 (both (3, n, n, n)), in comoving box length units; optional for the gas lattice."""
+    grad phi2 (both (3, n, n, n)), in comoving box length units; optional for the gas lattice.
+
+    Sample [i, j, k] belongs to the dark-matter particle with Lagrangian position (i, j, k) + 1/2
+    cells (the realisation is defined up to that uniform translation); the ``*_gas`` samples are
+    the same field half a cell further along (1, 1, 1), at the gas particle's q."""
 
     delta: np.ndarray
     psi1: np.ndarray
