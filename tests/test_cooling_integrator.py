@@ -33,6 +33,9 @@ def test_energy_bookkeeping(model, particles, dt):
     floor = model.u_floor(rho, z)
     free = u_new > floor * (1 + 1e-9)
     resid = np.abs(u - u_new - dt * lam)[free] / u[free]
+    # the residual is limited by conditioning, not by the solver: rounding u to the grid
+    # coordinate (log10) perturbs g by ~ eps (1 + dt dLambda/du) u, which reaches 1e-8 for
+    # near-equilibrium gas with dt >> t_cool
     assert resid.max() < 1e-7
     # total energy: sum of radiated energy equals the change of total thermal energy
     assert np.sum(u - u_new) == pytest.approx(np.sum(dt * lam[free]) + np.sum((u - u_new)[~free]))

@@ -562,7 +562,7 @@ class CoolingModel:
 
         Lambda is piecewise linear in the grid coordinate x = (log u - log u_0)/Delta, so g is
         smooth inside a cell (exponential plus linear). Once the bracketing cell is known, a
-        regula-falsi guess from the bracket ends and two Newton steps clipped to the bracket give
+        regula-falsi guess from the bracket ends and three Newton steps clipped to the bracket give
         the root to ~1e-12 relative (the exponential's curvature over one 0.01-dex cell is small).
         """
         x0 = np.clip(self._xu(uold), 0.0, nu - 1.000001)
@@ -589,9 +589,11 @@ class CoolingModel:
         rest = np.nonzero(~first & (lam_old != 0))[0]
         edge = None
         if rest.size:
+            slope = (L1[rest] - L0[rest]) / (un1[rest] - un0[rest])
             cr, e = self._search_cells(uold[rest], dt[rest], i_n[rest], cA[:, rest],
                                        cB[:, rest], flat, nu, np.where(down[rest], j0[rest],
-                                                                       j0[rest] + 1), down[rest])
+                                                                       j0[rest] + 1),
+                                       down[rest], slope, lam_old[rest])
             cell = cell.copy()
             cell[rest] = cr
             Lc0, Lc1 = L0.copy(), L1.copy()
@@ -606,7 +608,7 @@ class CoolingModel:
         dL = Lc1 - Lc0
         den = ghi - glo
         t = np.where(den > 0, tlo - glo * (thi - tlo) / np.where(den > 0, den, 1.0), tlo)
-        for _ in range(2):
+        for _ in range(3):
             e = uc * np.exp(a * t)
             g = e - uold + dt * (Lc0 + t * dL)
             dg = a * e + dt * dL
@@ -618,45 +620,76 @@ class CoolingModel:
             u_new[edge] = np.where(down[edge], self.u_nodes[0], self.u_nodes[-1])
         return u_new
 
-    def _search_cells(self, uold, dt, i_n, cA, cB, flat, nu, jstart, down):
-        """Galloping search + bisection for the first node where g changes sign.
+    def _search_cells(self, uold, dt, i_n, cA, cB, flat, nu, jstart, down, slope, lam_old):
+        """Find the grid cell holding the root of g for particles whose root is beyond jstart.
 
-        Returns the index of the cell holding the root and a mask of particles whose root lies
-        beyond the grid edge (their cell is the edge cell).
+        A first probe is placed at the Newton step of g from u_old (the linearised backward-Euler
+        solution); if g has changed sign there, the node before it is tested so that the usual
+        case ends after two evaluations. Otherwise a galloping search (offsets doubling) continues
+        from the probe. The final bracket is bisected to one cell. As with any bracketing
+        search, a pair of roots closer together than the probe spacing can be stepped over; the
+        root found is then the next one along the direction of the net rate.
+
+        Returns the cell index and a mask of particles whose root lies beyond the grid edge.
         """
         n = uold.size
-        sgn = np.where(down, -1, 1)
-        jprev = jstart.copy()   # last node with the sign of g(u_old) (jstart has it)
-        jflip = np.full(n, -1, dtype=np.intp)
+        sg = np.where(down, -1, 1)
+
+        def g_at(idx, j):
+            return (self.u_nodes[j] - uold[idx]
+                    + dt[idx] * self._lam_nodes(flat, nu, i_n[idx], j, cA[:, idx], cB[:, idx]))
+
+        # Newton probe: u_N = u_old - dt Lambda / (1 + dt dLambda/du), if the slope allows
+        gp = 1.0 + dt * slope
+        good = gp > 0
+        uN = np.where(good, uold - dt * lam_old / np.where(good, gp, 1.0), uold)
+        xN = (np.log10(np.maximum(uN, 1e-300)) - self.logu[0]) / DLOG_U
+        xN = np.clip(xN, -1.0, float(nu))
+        jp = np.where(down, np.minimum(np.floor(xN), jstart - 1),
+                      np.maximum(np.ceil(xN), jstart + 1))
+        jp = np.where(good, jp, jstart + sg)
+        jp = np.clip(jp, 0, nu - 1).astype(np.intp)
+        allidx = np.arange(n)
+        gpv = g_at(allidx, jp)
+        flp = gpv * sg >= 0           # sign changed between u_old and the probe
+        a = jstart.copy()             # bracket: a has the sign of g(u_old), b the other sign
+        b = np.where(flp, jp, -1)
         edge = np.zeros(n, dtype=bool)
-        live = np.arange(n)
-        off, step = 1, 1
+        # flipped: test the node before the probe (towards u_old)
+        f = np.nonzero(flp & (np.abs(jp - jstart) > 1))[0]
+        if f.size:
+            jq = jp[f] - sg[f]
+            gq = g_at(f, jq)
+            fq = gq * sg[f] >= 0
+            a[f] = np.where(fq, a[f], jq)
+            b[f] = np.where(fq, jq, b[f])
+        # not flipped: gallop onwards from the probe
+        live = np.nonzero(~flp)[0]
+        a[live] = jp[live]
+        edge[live] = (jp[live] == 0) | (jp[live] == nu - 1)
+        live = live[~edge[live]]
+        off = 1
         while live.size:
-            jj = np.clip(jstart[live] + sgn[live] * off, 0, nu - 1)
-            g = self._g_nodes(flat, nu, i_n[live], jj, cA[:, live], cB[:, live], uold[live],
-                              dt[live])
-            flipped = np.where(down[live], g <= 0, g >= 0)
-            jflip[live[flipped]] = jj[flipped]
-            at_end = (jj == 0) | (jj == nu - 1)
-            nf = ~flipped
-            jprev[live[nf]] = jj[nf]
-            edge[live[nf & at_end]] = True
+            jj = np.clip(a[live] + sg[live] * off, 0, nu - 1)
+            g = g_at(live, jj)
+            fl = g * sg[live] >= 0
+            b[live[fl]] = jj[fl]
+            nf = ~fl
+            a[live[nf]] = jj[nf]
+            at_end = nf & ((jj == 0) | (jj == nu - 1))
+            edge[live[at_end]] = True
             live = live[nf & ~at_end]
-            step *= 2
-            off += step
-        ok = np.nonzero(~edge)[0]
-        a, b = jprev[ok].copy(), jflip[ok].copy()
-        dn = down[ok]
-        while True:
-            m = np.nonzero(np.abs(b - a) > 1)[0]
-            if m.size == 0:
-                break
+            off *= 2
+        # bisection to one cell
+        m = np.nonzero(~edge & (np.abs(b - a) > 1))[0]
+        while m.size:
             mid = (a[m] + b[m]) // 2
-            k = ok[m]
-            g = self._g_nodes(flat, nu, i_n[k], mid, cA[:, k], cB[:, k], uold[k], dt[k])
-            fl = np.where(dn[m], g <= 0, g >= 0)
+            g = g_at(m, mid)
+            fl = g * sg[m] >= 0
             b[m] = np.where(fl, mid, b[m])
             a[m] = np.where(fl, a[m], mid)
+            m = m[np.abs(b[m] - a[m]) > 1]
         cell = np.where(down, 0, nu - 2).astype(np.intp)
-        cell[ok] = np.minimum(a, b)
+        ok = ~edge
+        cell[ok] = np.minimum(a[ok], b[ok])
         return cell, edge
