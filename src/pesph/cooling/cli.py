@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from .config import CIE_TABLES, METAL_MODELS, CoolingConfig
-from .errors import CoolingError
+from .errors import CoolingError, CoolingInputError
 from .uvb import UVB_NAMES
 
 
@@ -106,7 +106,7 @@ def run(args) -> int:
     cfg = CoolingConfig(uvb=args.uvb, metals=args.metals, cie_table=args.cie_table,
                         wiersma09_path=args.wiersma09_path)
     if not (args.nH > 0 and args.Tmin > 0 and args.Tmax > args.Tmin):
-        raise CoolingError("cooling-curve: need nH > 0 and 0 < Tmin < Tmax")
+        raise CoolingInputError("cooling-curve: need nH > 0 and 0 < Tmin < Tmax")
     model = CoolingModel(cfg)
     T = np.logspace(np.log10(args.Tmin), np.log10(args.Tmax), 400)
     T_eq = float(model.equilibrium_temperature(args.nH, args.z, args.metallicity))

@@ -154,12 +154,15 @@ def solve_equilibrium(nH, T, photo: PhotoRates | None = None, z: float = 0.0, Y:
         n_He+ eps_He+`` (KWH96 §3; physics notes §8); Compton cooling off the CMB is
         ``4 sigma_T a T_CMB^4 k (T - T_CMB) n_e / (m_e c)`` (KWH96 Table 2).
     """
-    nH, T = np.broadcast_arrays(np.asarray(nH, dtype=float), np.asarray(T, dtype=float))
+    T_in = np.asarray(T, dtype=float)
+    nH, T = np.broadcast_arrays(np.asarray(nH, dtype=float), T_in)
     shape = nH.shape
     nH = nH.ravel()
     T = T.ravel()
     rt = rate_table or default_rate_table()
-    k = rt(T)
+    # coefficients depend on T only: evaluate them on the (possibly much smaller) input T array
+    # and broadcast, which matters for table builds on an (n_H, T) outer product
+    k = {name: np.broadcast_to(v, shape).ravel() for name, v in rt(T_in).items()}
     y = helium_ratio(Y)
     photo = photo or PhotoRates.zero()
     gH = photo.gamma_HI / nH
@@ -219,7 +222,9 @@ def _illinois_log(k, y, gH, gHe0, gHe1, x_max, tol, max_iter):
     active = np.nonzero((fb > 0.0) & (fa < 0.0) & (b - a > tol))[0]
     s[fa >= 0.0] = a[fa >= 0.0]
     side = np.zeros(n, dtype=np.int8)
-    kk = {key: val for key, val in k.items()}
+    # only the coefficients that enter the electron balance are carried through the iteration
+    kk = {key: k[key] for key in ("alpha_HII", "gamma_eHI", "gamma_eHeI", "alpha_HeII",
+                                  "alpha_d", "gamma_eHeII", "alpha_HeIII")}
     for _ in range(max_iter):
         if active.size == 0:
             break
