@@ -156,3 +156,28 @@ def test_progress_line_tty_and_log(caplog):
         q = _Progress(0.0, 2.0, io.StringIO(), every_s=0.0)
         q.update(1.0, 5, 2)
     assert "t = 1 ( 50.0 %)  step 5  active 2" in caplog.text
+
+
+def test_example_params_equal_quickstart_params():
+    from pathlib import Path
+
+    from pesph.quickstart import PARAMS
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "sedov_small" / "params.yml"
+    assert load_config(example).to_dict() == config_from_dict(
+        PARAMS, base_dir=example.parent).to_dict()
+
+
+def test_quickstart_small_run_writes_figure(tmp_path, capsys):
+    pytest.importorskip("pesph._engine")
+    from pesph.quickstart import main
+
+    out = tmp_path / "qs"
+    assert main(["--output", str(out), "--n-side", "8", "--time-end-myr", "2",
+                 "--threads", "1"]) == 0
+    figure = out / "sedov_density.png"
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and figure.stat().st_size > 10000
+    assert len(list((out / "run").glob("snapshot_*.hdf5"))) == 5
+    text = capsys.readouterr().out
+    assert "shock radius" in text and "relative total-energy error" in text
+    assert main(["--output", str(out), "--n-side", "8"]) == 2  # refuses a non-empty directory

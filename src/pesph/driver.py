@@ -56,7 +56,8 @@ def output_times(config: Config) -> list[float]:
         return []
     first = ti.time_begin if snaps.time_first is None else snaps.time_first
     count = int(math.floor((ti.time_end - first) / snaps.delta_time * (1 + 1e-12))) + 1
-    return [first + k * snaps.delta_time for k in range(count)]
+    # Clamp: first + k dt may exceed time_end by rounding, and then never come due.
+    return [min(first + k * snaps.delta_time, ti.time_end) for k in range(count)]
 
 
 class _Progress:
@@ -332,7 +333,9 @@ class Simulation:
             log.info("%s: the run is already complete (t = %g)", self.restart_path, eng.time)
             return {"status": "completed", "time": float(eng.time), "steps": 0,
                     "restart": self.restart_path, "snapshots": [], "summary": None}
-        tol = 0.5 * float(getattr(eng, "dt_tick", 0.0))
+        # Times within half a tick (or rounding) of an output time count as reaching it.
+        tol = max(0.5 * float(getattr(eng, "dt_tick", 0.0)),
+                  1e-12 * (ti.time_end - ti.time_begin))
         stats_file, stats = self._open_csv("statistics.csv", STAT_COLUMNS)
         phases = list(eng.timings())
         timing_file, timings = self._open_csv(
