@@ -49,3 +49,35 @@ def test_errors_subclass_project_hierarchy_when_present():
     except ImportError:
         pytest.skip("pesph.errors not present")
     assert issubclass(CoolingConfigError, ConfigError)
+
+
+def test_yaml_cooling_section():
+    """The ``Cooling:`` section of the YAML front end (pesph.config) builds a CoolingModel."""
+    loader = pytest.importorskip("pesph.config.loader")
+    from pesph.config.sections import SECTIONS
+    from pesph.cooling.config import register_yaml_section
+
+    was = "Cooling" in SECTIONS
+    register_yaml_section()
+    try:
+        _check_section(loader)
+    finally:  # leave the front end's registry as we found it (other tests read it)
+        if not was:
+            SECTIONS.pop("Cooling", None)
+
+
+def _check_section(loader):
+    from pesph.errors import ConfigError
+
+    base = {"TimeIntegration": {"time_end": 1.0}, "InitialConditions": {"file": "ics.h5"}}
+    cfg = loader.config_from_dict({**base, "Cooling": {"enabled": True, "metals": "cie",
+                                                       "temperature_floor": 100.0}})
+    assert cfg.Cooling.enabled
+    m = CoolingModel(cfg.Cooling)
+    assert m.config.metals == "cie" and m.config.temperature_floor == 100.0
+    assert loader.config_from_dict(base).Cooling.enabled is False  # off unless asked for
+    for bad, where in (({"metal": "cie"}, "Cooling.metal"),
+                       ({"metals": "wiersma09"}, "Cooling.wiersma09_path"),
+                       ({"temperature_floor": 1.0}, "Cooling.temperature_floor")):
+        with pytest.raises(ConfigError, match=where):
+            loader.config_from_dict({**base, "Cooling": bad})

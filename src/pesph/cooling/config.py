@@ -121,3 +121,85 @@ class CoolingConfig:
     def to_dict(self) -> dict:
         """Plain dict of all parameters (for writing the resolved configuration)."""
         return dataclasses.asdict(self)
+
+
+#: one-line documentation of every parameter (used by the ``Cooling:`` YAML section)
+FIELD_DOCS = {
+    "uvb": "UV background: hm12, hm01 (derived from the HM01 spectrum), fg09 or none",
+    "metals": "metal-line cooling: none, cie, photoionised or wiersma09",
+    "cie_table": "table for metals: cie: sd93 (Sutherland & Dopita 1993) or wiersma09 (z_collis)",
+    "temperature_floor": "minimum gas temperature [K] enforced by the cooling update",
+    "uvb_above_zmax": "UVB above the table's last redshift: zero (reionisation) or constant",
+    "reionisation_redshift": "switch the UVB off above this redshift; null: table end",
+    "tables_path": "directory replacing the shipped cooling tables; null: shipped data",
+    "photoionised_table": "CLOUDY metal table (grackle layout) for photoionised; null: HM12",
+    "wiersma09_path": "directory of Wiersma et al. 2009 z_*.hdf5 tables (metals: wiersma09)",
+    "cooling_timestep": "time-step limit factor f: dt <= f t_cool; null: no limit",
+    "helium_mass_fraction": "primordial helium mass fraction Y (X_H = 1 - Y)",
+    "T_cmb0": "present-day CMB temperature [K] (Compton cooling)",
+}
+_CONSTRAINTS = {
+    "uvb": {"choices": UVB_NAMES}, "metals": {"choices": METAL_MODELS + ("photoionized",)},
+    "cie_table": {"choices": CIE_TABLES}, "uvb_above_zmax": {"choices": ("zero", "constant")},
+    "temperature_floor": {"ge": 10.0, "lt": 1e9}, "reionisation_redshift": {"ge": 0.0},
+    "cooling_timestep": {"gt": 0.0}, "helium_mass_fraction": {"ge": 0.0, "lt": 0.5},
+    "T_cmb0": {"ge": 0.0},
+}
+_TYPES = {"str": str, "float": float, "str | None": str | None, "float | None": float | None,
+          "bool": bool}
+
+
+def _make_section():
+    """Build the mutable ``Cooling`` section class of the YAML front end from CoolingConfig.
+
+    The front end (pesph.config) fills a section with defaults, sets keys one by one and then
+    calls ``_check``; CoolingConfig does all validation, so ``_check`` just builds one.
+    """
+    from pesph.config.fields import param
+
+    fields = [("enabled", bool, param(False, "apply radiative cooling and photoheating"))]
+    for f in dataclasses.fields(CoolingConfig):
+        fields.append((f.name, _TYPES[f.type] if isinstance(f.type, str) else f.type,
+                       param(f.default, FIELD_DOCS[f.name], **_CONSTRAINTS.get(f.name, {}))))
+
+    def _check(self):
+        try:
+            self.to_model_config()
+        except CoolingConfigError as exc:
+            key, _, problem = str(exc).partition(": ")
+            yield key, problem
+
+    def to_model_config(self) -> CoolingConfig:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(CoolingConfig)}
+        return CoolingConfig(**d)
+
+    return dataclasses.make_dataclass(
+        "Cooling", fields, namespace={"_check": _check, "to_model_config": to_model_config,
+                                      "__doc__": "Radiative cooling and photoheating "
+                                                 "(pesph.cooling; docs/cooling.md)."})
+
+
+_SECTION = None
+
+
+def cooling_section_class():
+    """The ``Cooling`` section dataclass for the YAML front end (built once)."""
+    global _SECTION
+    if _SECTION is None:
+        _SECTION = _make_section()
+        _SECTION.__module__ = __name__
+    return _SECTION
+
+
+def register_yaml_section() -> type:
+    """Register the ``Cooling:`` section with ``pesph.config`` and return its class.
+
+    Not done at import time on purpose: the front end's reference parameter file
+    (examples/parameters_reference.yml, owned by the front end) must first gain a ``Cooling:``
+    block, or its "every parameter documented" test fails. See docs/cooling.md §3 for the block.
+    """
+    from pesph.config.sections import SECTIONS, register_section
+
+    cls = SECTIONS.get("Cooling") or cooling_section_class()
+    register_section("Cooling", cls)
+    return cls

@@ -100,6 +100,8 @@ class CoolingModel:
     def __init__(self, config: CoolingConfig | dict | None = None):
         if config is None:
             config = CoolingConfig()
+        elif hasattr(config, "to_model_config"):  # the YAML front end's Cooling section
+            config = config.to_model_config()
         elif not isinstance(config, CoolingConfig):
             config = CoolingConfig.from_dict(config)
         self.config = config
