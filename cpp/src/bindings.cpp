@@ -237,4 +237,9 @@ NB_MODULE(_engine, m) {
   m.def("set_num_threads", [](int n) { omp_set_num_threads(n); }, "n"_a);
   m.def("get_max_threads", []() { return omp_get_max_threads(); });
   m.attr("max_bin") = pesph::max_bin;
+  m.def("timeline_bin_for_ticks", [](double dt_ticks) { return int(pesph::bin_for_ticks(dt_ticks)); },
+        "dt_ticks"_a, "Largest bin whose step (2^bin ticks) fits in dt_ticks.");
+  m.def("timeline_align_bin",
+        [](int b, pesph::integertime_t ti) { return int(pesph::align_bin(pesph::timebin_t(b), ti)); },
+        "bin"_a, "ti"_a, "Largest bin <= bin whose steps may start at tick ti.");
 }

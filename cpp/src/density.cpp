@@ -45,20 +45,44 @@ inline bool invert3(const double* m, double* inv) {
 
 /// Kernel sums for particle i at support H over candidate list (cand, xs); Full adds the velocity
 /// estimators, CD10 the moment matrices.
-template <class K, bool Full, bool CD10>
-inline void sum_neighbours(const Engine& e, std::size_t i, double H, const std::uint32_t* cand,
-                           const double* xs, std::size_t nc, const double* mS, Sums& s) {
-  const Particles& p = e.p;
-  const double hinv = 1.0 / H, hinv3 = hinv * hinv * hinv, hinv4 = hinv3 * hinv;
-  const double H2 = H * H;
-  const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
-  const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
-  s = Sums();
+/// Candidates of one particle within its search radius: separations and squared distances.
+struct NeighbourList {
+  std::vector<std::uint32_t> j;
+  std::vector<double> dx, r2;
+  void clear() { j.clear(); dx.clear(); r2.clear(); }
+};
+
+/// Keep the candidates within radius R of particle i (one distance computation per candidate;
+/// the h iteration then re-sums only this short list).
+inline void filter_candidates(const Particles& p, std::size_t i, double R, const std::uint32_t* cand,
+                              const double* xs, std::size_t nc, NeighbourList& nl) {
+  nl.clear();
+  const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2], R2 = R * R;
   for (std::size_t k = 0; k < nc; ++k) {
     const double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
     const double r2 = dx * dx + dy * dy + dz * dz;
+    if (r2 < R2) {
+      nl.j.push_back(cand[k]);
+      nl.dx.push_back(dx); nl.dx.push_back(dy); nl.dx.push_back(dz);
+      nl.r2.push_back(r2);
+    }
+  }
+}
+
+template <class K, bool Full, bool CD10>
+inline void sum_neighbours(const Engine& e, std::size_t i, double H, const NeighbourList& nl,
+                           const double* mS, Sums& s) {
+  const Particles& p = e.p;
+  const double hinv = 1.0 / H, hinv3 = hinv * hinv * hinv, hinv4 = hinv3 * hinv;
+  const double H2 = H * H;
+  const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
+  s = Sums();
+  const std::size_t nn = nl.j.size();
+  for (std::size_t k = 0; k < nn; ++k) {
+    const double r2 = nl.r2[k];
     if (r2 >= H2) continue;
-    const std::uint32_t j = cand[k];
+    const double dx = nl.dx[3 * k], dy = nl.dx[3 * k + 1], dz = nl.dx[3 * k + 2];
+    const std::uint32_t j = nl.j[k];
     const double r = std::sqrt(r2), q = r * hinv;
     double w, dw;
     K::eval(q, w, dw);
@@ -102,6 +126,7 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const std::
 struct LocalBuffers {
   std::vector<std::uint32_t> cand, cand2;
   std::vector<double> xs, xs2;
+  NeighbourList nl;
 };
 
 template <class K, bool CD10>
@@ -126,24 +151,23 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
       e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!(all || p.active[i])) continue;
-        const std::uint32_t* cand = buf.cand.data();
-        const double* xs = buf.xs.data();
-        std::size_t nc = buf.cand.size();
-        double R_cover = Rc;  // candidates are complete within this distance of particle i
         double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
+        // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
+        // within Rc of i; the iteration re-sums those within 1.15 H_i.
+        double R_cover = std::min(Rc, 1.15 * H);
+        filter_candidates(p, i, R_cover, buf.cand.data(), buf.xs.data(), buf.cand.size(), buf.nl);
+        auto regather = [&](double radius) {  // grown past the list: gather around i alone
+          const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
+          R_cover = radius;
+          e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2);
+          filter_candidates(p, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.cand2.size(), buf.nl);
+        };
         Sums s;
         bool at_bound = false;
         for (int it = 0; it < 100; ++it) {
           ++total_iter;
-          if (H > R_cover) {  // grown past the candidate list: gather around this particle alone
-            const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
-            R_cover = 1.25 * H;
-            e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2);
-            cand = buf.cand2.data();
-            xs = buf.xs2.data();
-            nc = buf.cand2.size();
-          }
-          sum_neighbours<K, false, false>(e, i, H, cand, xs, nc, mS.data(), s);
+          if (H > R_cover) regather(1.25 * H);
+          sum_neighbours<K, false, false>(e, i, H, buf.nl, mS.data(), s);
           const double N = four_pi_3 * H * H * H * s.n;
           if (std::abs(N - Nd) <= tol) break;
           if (N < Nd) lo = H; else hi = H;
@@ -165,14 +189,8 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
           if (Hn == H) { at_bound = true; break; }
           H = Hn;
         }
-        if (H > R_cover) {  // the loop ended on a step beyond the list (only via `break` above)
-          const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
-          e.tree.gather(pt, pt, 1.25 * H, false, p, buf.cand2, buf.xs2);
-          cand = buf.cand2.data();
-          xs = buf.xs2.data();
-          nc = buf.cand2.size();
-        }
-        sum_neighbours<K, true, CD10>(e, i, H, cand, xs, nc, mS.data(), s);
+        if (H > R_cover) regather(1.25 * H);  // the loop ended on a step beyond the list
+        sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
         // --- store the results of particle i (only i's own entries are written: race-free) ---
         p.h[i] = H;
         p.rho[i] = s.rho;

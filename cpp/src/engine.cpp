@@ -120,17 +120,9 @@ void Engine::update_thermo(std::size_t i) {
 void Engine::initialise() {
   // The internal energy from the ICs sits in p.u and is permuted with the particles by the tree.
   rebuild_tree();
-  // Smoothing-length guesses where none were given: from the leaf's mean number density.
-  for (auto l : tree.leaves) {
-    const TreeNode& nd = tree.nodes[l];
-    double vol = 1.0;
-    for (int k = 0; k < 3; ++k) vol *= std::max(nd.hi[k] - nd.lo[k], 1e-300);
-    double guess = std::cbrt(3.0 * prm.n_ngb * vol / (4.0 * kernels::pi * std::max<double>(nd.count, 1)));
-    if (!std::isfinite(guess) || guess <= 0.0) guess = 1.0;
-    if (prm.periodic) guess = std::min(guess, 0.25 * std::min({prm.box_size[0], prm.box_size[1], prm.box_size[2]}));
-    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
-      if (!(p.h[i] > 0.0)) p.h[i] = std::clamp(guess, std::max(prm.h_min, 1e-300), prm.h_max);
-  }
+  // Smoothing-length guesses where none were given, from the mean density of the smallest tree
+  // node holding >= 2 n_ngb particles above each leaf (leaves alone can be flat slabs of a lattice).
+  guess_smoothing_lengths(0, 0.0);
   tree.update_h_max(p);
   const std::vector<double> u_target(p.u.begin(), p.u.end());
   const double g = prm.gamma;
@@ -177,6 +169,23 @@ void Engine::initialise() {
     assign_opening_kicks();
   }
   std::fill(p.active.begin(), p.active.end(), 0);
+}
+
+void Engine::guess_smoothing_lengths(std::int32_t node, double inherited) {
+  const TreeNode& nd = tree.nodes[node];
+  double guess = inherited;
+  double vol = 1.0;
+  for (int k = 0; k < 3; ++k) vol *= nd.hi[k] - nd.lo[k];
+  if ((node == 0 || nd.count >= 2 * prm.n_ngb) && vol > 0.0)
+    guess = std::cbrt(3.0 * prm.n_ngb * vol / (4.0 * kernels::pi * nd.count));
+  if (!(guess > 0.0) || !std::isfinite(guess)) guess = 1.0;
+  if (nd.n_children == 0) {
+    const double g = std::clamp(guess, std::max(prm.h_min, 1e-100), prm.h_max);
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
+      if (!(p.h[i] > 0.0)) p.h[i] = g;
+    return;
+  }
+  for (int c = 0; c < nd.n_children; ++c) guess_smoothing_lengths(nd.child_first + c, guess);
 }
 
 void Engine::drift_to(integertime_t ti_new) {

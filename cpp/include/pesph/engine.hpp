@@ -73,6 +73,7 @@ class Engine {
   void drift_to(integertime_t ti_new);
   void truncate_step(std::size_t j, timebin_t new_bin);
   void initialise();
+  void guess_smoothing_lengths(std::int32_t node, double inherited);
   std::vector<std::int32_t> active_leaves() const;
 
   std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for the density loop
