@@ -75,3 +75,18 @@ Tree:
 
 Runtime:
   threads: 0                  # OpenMP threads; 0 for the OpenMP default (--threads overrides)
+
+Cooling:                      # registered by pesph.cooling (docs/cooling.md)
+  enabled: false              # apply radiative cooling and photoheating (not yet coupled to the run loop)
+  uvb: hm12                   # UV background: hm12, hm01 (derived from the HM01 spectrum), fg09 or none
+  metals: none                # metal-line cooling: none, cie, photoionised or wiersma09
+  cie_table: sd93             # table for metals: cie: sd93 (Sutherland & Dopita 1993) or wiersma09 (z_collis)
+  temperature_floor: 10.0     # minimum gas temperature [K] enforced by the cooling update
+  uvb_above_zmax: zero        # UVB above the table's last redshift: zero (reionisation) or constant
+  reionisation_redshift: null # switch the UVB off above this redshift; null: table end
+  tables_path: null           # directory replacing the shipped cooling tables; null: shipped data
+  photoionised_table: null    # CLOUDY metal table (grackle layout) for photoionised; null: HM12
+  wiersma09_path: null        # directory of Wiersma et al. 2009 z_*.hdf5 tables (metals: wiersma09)
+  cooling_timestep: null      # time-step limit factor f: dt <= f t_cool; null: no limit
+  helium_mass_fraction: 0.24  # primordial helium mass fraction Y (X_H = 1 - Y)
+  T_cmb0: 2.7255              # present-day CMB temperature [K] (Compton cooling)

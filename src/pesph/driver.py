@@ -206,6 +206,10 @@ class Simulation:
             log.info("restarted from %s at t = %g, step %d", self.restart_path, engine.time,
                      engine.step_count)
             return engine
+        cooling = cfg.sections.get("Cooling")
+        if cooling is not None and getattr(cooling, "enabled", False):
+            log.warning("Cooling.enabled is true, but the run loop does not apply cooling yet: "
+                        "this run is adiabatic")
         data = read_ic(ic.file, ic.periodic, ic.box_size)
         self._box = data["box_size"]
         params = self._engine_params(self._box)

@@ -20,9 +20,9 @@ from pesph.config.presets import PRESETS
 from pesph.config.sections import SECTIONS
 from pesph.errors import ConfigError
 
-# Modules of other components that register extra sections (Cooling:, Cosmology:, ...) when
-# imported; absent ones are skipped so that they can be added later.
-_SECTION_PLUGIN_MODULES = ["pesph.cooling.config", "pesph.cosmology.config"]
+# Other components' sections (Cooling:, Cosmology:, ...): "module" registers on import,
+# "module:function" when function() is called. Absent ones are skipped so they can come later.
+_SECTION_PLUGINS = ["pesph.cooling.config:register_yaml_section", "pesph.cosmology.config"]
 _plugins_loaded = False
 
 
@@ -31,11 +31,14 @@ def _load_section_plugins() -> None:
     if _plugins_loaded:
         return
     _plugins_loaded = True
-    for name in _SECTION_PLUGIN_MODULES:
+    for spec in _SECTION_PLUGINS:
+        name, _, func = spec.partition(":")
         try:
-            importlib.import_module(name)
+            module = importlib.import_module(name)
         except ImportError:
             continue
+        if func and hasattr(module, func):
+            getattr(module, func)()
 
 
 class Config:
