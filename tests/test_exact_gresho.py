@@ -7,7 +7,8 @@ from pesph.exact.gresho import gresho_equilibrium_residual, gresho_pressure, gre
 
 
 def test_values_and_continuity():
-    assert gresho_vphi(np.array([0.1, 0.2, 0.3, 0.4, 0.5])) == pytest.approx([0.5, 1.0, 0.5, 0.0, 0.0])
+    v = gresho_vphi(np.array([0.1, 0.2, 0.3, 0.4, 0.5]))
+    assert v == pytest.approx([0.5, 1.0, 0.5, 0.0, 0.0])
     for r0 in (0.2, 0.4):
         lo, hi = gresho_pressure(np.array([r0 - 1e-12, r0 + 1e-12]))
         assert lo == pytest.approx(hi, abs=1e-9)

@@ -40,7 +40,9 @@ def test_profiles_satisfy_continuity_equation():
     e, rho0, t, dt = 1.0, 1.0, 1.0, 1e-5
     r = np.linspace(0.3, 0.95, 27) * sol.shock_radius(t, e, rho0)
     dr = 1e-5
-    drho_dt = (sol.profiles(r, t + dt, e, rho0)["rho"] - sol.profiles(r, t - dt, e, rho0)["rho"]) / (2 * dt)
+    rho_p = sol.profiles(r, t + dt, e, rho0)["rho"]
+    rho_m = sol.profiles(r, t - dt, e, rho0)["rho"]
+    drho_dt = (rho_p - rho_m) / (2 * dt)
 
     def flux(rr):
         p = sol.profiles(rr, t, e, rho0)

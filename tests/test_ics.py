@@ -71,7 +71,8 @@ def test_sedov_ics():
     hot = ic["u"] > 10 * p["u0"]
     assert hot.sum() == 8
     assert np.allclose(ic["pos"][hot].mean(axis=0), 3.0)
-    assert np.sum(ic["mass"][hot] * (ic["u"][hot] - p["u0"])) == pytest.approx(6.78e53 * ERG_IN_CODE)
+    e_hot = np.sum(ic["mass"][hot] * (ic["u"][hot] - p["u0"]))
+    assert e_hot == pytest.approx(6.78e53 * ERG_IN_CODE)
     assert np.sum(ic["mass"] * ic["u"]) == pytest.approx(p["E_total"])
     assert p["u0"] == pytest.approx(temperature_to_u(10.0, mu=1.0))
     assert np.all(ic["vel"] == 0) and ic["ids"][0] == 1 and ic["ids"].dtype == np.uint64

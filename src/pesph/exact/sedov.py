@@ -7,9 +7,10 @@ density rho_0 drives a strong shock at radius
     R_s(t) = xi_0 (E t^2 / rho_0)^(1/5).
 
 Inside, the flow is self-similar in xi = r / R_s. We use Sedov's closed-form parametric solution
-(Sedov 1959, *Similarity and Dimensional Methods in Mechanics*, ch. IV section 11; Landau & Lifshitz,
-*Fluid Mechanics*, section 106; the same solution that Kamm & Timmes 2007, LA-UR-07-2849, write for
-the general case, specialised here to a spherical blast in a uniform medium, omega = 0, j = 3).
+(Sedov 1959, *Similarity and Dimensional Methods in Mechanics*, ch. IV section 11; Landau &
+Lifshitz, *Fluid Mechanics*, section 106; the same solution that Kamm & Timmes 2007,
+LA-UR-07-2849, write for the general case, specialised here to a spherical blast in a uniform
+medium, omega = 0, j = 3).
 With the similarity variables
 
     v = (2 r / (5 t)) V,   c^2 = (4 r^2 / (25 t^2)) Z,   rho = rho_0 G,

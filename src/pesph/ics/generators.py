@@ -299,7 +299,8 @@ def make_sod(resolution: float = 1.0, seed: int = 0, lattice: str = "cubic",
     and the light state (0.125, 0.1, 0) fills 1 <= x < 2. Periodicity makes two discontinuities:
     the standard Sod problem at x = 1 and its mirror image at x = 0 (= 2). The two wave systems do
     not interact before t = 0.271 (the two shocks meet at x = 1.5 when 2 x 1.8445 t = 1; the fan
-    heads meet at x = 0.5 at t = 0.387); the reference time is t = 0.2. Equal-mass particles: the light lattice has exactly twice the dense spacing
+    heads meet at x = 0.5 at t = 0.387); the reference time is t = 0.2. Equal-mass particles:
+    the light lattice has exactly twice the dense spacing
     (density ratio 8 = 2^3). At resolution 1 the dense spacing is 1/256; the cross-section is
     L_t = 16 dense spacings (8 light ones) at every resolution so that it stays wider than two
     kernel radii of a 128-neighbour kernel (the tube is quasi-1D; its width is not physical).
