@@ -44,7 +44,7 @@ TimeIntegration:
   courant: 0.15               # Courant factor C: dt = 2 C H / v_sig (0 < C <= 1)
   eta_acc: 0.025              # acceleration criterion dt = sqrt(2 eta H / |a|)
   dt_max: null                # largest step; null for time_end - time_begin
-  dt_min: 0.0                 # smallest step (a run stops with an error below it)
+  dt_min: 0.0                 # floor on the step: shorter steps are raised to it (0: none)
   limiter: true               # Durier & Dalla Vecchia (2012) time-step limiter
   limiter_bins: 2             # max time-bin difference to a neighbour (2: f_step = 4)
 

@@ -197,7 +197,11 @@ class Simulation:
             meta = self._restart_data.meta
             self._box = meta.get("box_size")
             params = self._engine_params(self._box)
-            engine = _engine.Engine.from_state(params, self._restart_data.state)
+            try:
+                engine = _engine.Engine.from_state(params, self._restart_data.state)
+            except (ValueError, KeyError, TypeError) as exc:
+                raise InputError(f"{self.restart_path}: the engine cannot restore this restart "
+                                 f"file: {exc}") from None
             self._next_output = int(meta.get("next_output", 0))
             self._e0 = meta.get("e0")
             self._wall_before = float(meta.get("wall_seconds", 0.0))

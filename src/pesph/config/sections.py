@@ -116,7 +116,7 @@ class TimeIntegration:
     courant: float = param(0.15, "Courant factor C: dt = 2 C H / v_sig", gt=0, le=1)
     eta_acc: float = param(0.025, "acceleration criterion dt = sqrt(2 eta H / |a|)", gt=0)
     dt_max: float | None = param(None, "largest step; null for time_end - time_begin", gt=0)
-    dt_min: float = param(0.0, "smallest step (a run stops with an error below it)", ge=0)
+    dt_min: float = param(0.0, "floor on the step: shorter steps are raised to it", ge=0)
     limiter: bool = param(True, "Durier & Dalla Vecchia (2012) time-step limiter")
     limiter_bins: int = param(2, "max time-bin difference to a neighbour (2: f_step = 4)", ge=1)
 
