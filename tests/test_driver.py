@@ -181,3 +181,18 @@ def test_quickstart_small_run_writes_figure(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "shock radius" in text and "relative total-energy error" in text
     assert main(["--output", str(out), "--n-side", "8"]) == 2  # refuses a non-empty directory
+
+
+def test_snapshot_field_selection(tmp_path):
+    pytest.importorskip("pesph._engine")
+    blast_ic(tmp_path / "ic.hdf5", n_side=6)
+    params = params_file(tmp_path, "ic.hdf5", TimeIntegration={"time_end": 0.01},
+                         Snapshots={"delta_time": None, "times": [0.0], "fields": ["Density"],
+                                    "basename": "snap", "subdir": "snaps"})
+    res = Simulation(params, tmp_path / "o", progress_stream=io.StringIO()).run()
+    names = sorted(p.name for p in (tmp_path / "o" / "snaps").iterdir())
+    assert names == ["snap_0000.hdf5", "snap_0001.hdf5"]  # scheduled + final
+    assert res["snapshots"][-1].name == "snap_0001.hdf5"
+    with h5py.File(tmp_path / "o" / "snaps" / "snap_0000.hdf5", "r") as f:
+        assert sorted(f["PartType0"]) == ["Coordinates", "Density", "InternalEnergy", "Masses",
+                                          "ParticleIDs", "Velocities"]
