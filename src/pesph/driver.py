@@ -364,7 +364,12 @@ class Simulation:
                     break
                 self._io_seconds = 0.0
                 w0 = _time.perf_counter()
+                ti_before = eng.ti_current
                 info = eng.step()
+                if eng.ti_current == ti_before:
+                    # Guard against a silent endless loop if the timeline cannot advance.
+                    raise RuntimeError(f"the engine made no progress at t = {eng.time!r} "
+                                       f"(step {eng.step_count})")
                 steps_done += 1
                 particle_updates += int(info["n_active"])
                 if eng.step_count % cfg.Statistics.every_n_steps == 0:
