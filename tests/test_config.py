@@ -60,7 +60,8 @@ def test_presets_follow_table_1():
     assert (d.Viscosity.scheme, d.Viscosity.alpha, d.Viscosity.balsara) == ("constant", 1.0, True)
     assert d.TimeIntegration.limiter is False and d.Conduction.enabled is False
     p = config_from_dict(MINIMAL, preset="pesph")
-    assert (p.Hydro.formulation, p.Kernel.name, p.Kernel.n_ngb) == ("pressure-entropy", "quintic", 128)
+    assert (p.Hydro.formulation, p.Kernel.name, p.Kernel.n_ngb) == \
+        ("pressure-entropy", "quintic", 128)
     assert p.Viscosity.scheme == "mm97" and p.TimeIntegration.limiter is True
     c = config_from_dict(MINIMAL, preset="pesph-cd10-ac")
     assert (c.Viscosity.scheme, c.Viscosity.alpha_max, c.Viscosity.balsara) == ("cd10", 1.5, False)
@@ -181,7 +182,7 @@ def test_resolved_yaml_round_trip(tmp_path):
     assert again.to_dict()["Viscosity"]["scheme"] == "cd10"
     # Every parameter is written explicitly.
     loaded = yaml.safe_load(text)
-    for name, cls in SECTIONS.items():
+    for name in SECTIONS:
         assert set(loaded[name]) == set(section_docs()[name])
 
 

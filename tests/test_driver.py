@@ -82,7 +82,8 @@ def test_used_parameters_is_the_resolved_config(finished_run):
     d, params, sim, _ = finished_run
     used = load_config(d / "out" / "used_parameters.yml")
     assert used == load_config(params)
-    assert yaml.safe_load((d / "out" / "used_parameters.yml").read_text())["Kernel"]["name"] == "cubic"
+    used_text = (d / "out" / "used_parameters.yml").read_text()
+    assert yaml.safe_load(used_text)["Kernel"]["name"] == "cubic"
 
 
 def test_statistics_csv(finished_run):

@@ -54,7 +54,8 @@ def test_yt_reads_physical_density_and_temperature(tmp_path, units):
     path = tmp_path / "snapshot_0000.hdf5"
     parts, rho_cgs, t_kelvin = snapshot(path, units)
     # yt's GADGET frontend ignores units in files; pass them unless they are the defaults.
-    ds = yt.load(str(path)) if units is DEFAULT else yt.load(str(path), unit_base=yt_unit_base(path))
+    extra = {} if units is DEFAULT else {"unit_base": yt_unit_base(path)}
+    ds = yt.load(str(path), **extra)
     ad = ds.all_data()
     order = np.argsort(ad["PartType0", "ParticleIDs"].d)
     rho = ad["PartType0", "Density"].in_units("g/cm**3").d[order]

@@ -41,10 +41,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if result["summary"] is not None:
         print(format_summary(result["summary"]))
     if result["status"] == "interrupted":
-        params = args.params if args.params is not None else ""
+        params = f"{args.params} " if args.params is not None else ""
         print(f"pesph: interrupted at t = {result['time']:.6g} (step "
               f"{sim.engine.step_count}); restart file written to {result['restart']}; "
-              f"continue with: pesph run {params} --output {args.output} --restart".replace("  ", " "),
+              f"continue with: pesph run {params}--output {args.output} --restart",
               file=sys.stderr)
         return EXIT_INTERRUPTED
     print(f"pesph: run complete at t = {result['time']:.6g}; {len(result['snapshots'])} "

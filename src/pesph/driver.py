@@ -223,7 +223,8 @@ class Simulation:
             return _engine.Engine(params, data["pos"], data["vel"], data["mass"], data["u"], h,
                                   data["ids"])
         except ValueError as exc:
-            raise InputError(f"{ic.file}: the engine rejected the initial conditions: {exc}") from None
+            raise InputError(f"{ic.file}: the engine rejected the initial conditions: "
+                             f"{exc}") from None
 
     def _engine_params(self, box):
         params = to_engine_params(self.config, box)

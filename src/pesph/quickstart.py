@@ -24,10 +24,9 @@ import numpy as np
 import yaml
 
 from pesph.errors import OutputExistsError, PesphError
+from pesph.ics.units import MYR_IN_CODE as MYR_IN_TIME_UNITS  # 1 Myr in kpc/(km/s)
 
 log = logging.getLogger("pesph")
-
-from pesph.ics.units import MYR_IN_CODE as MYR_IN_TIME_UNITS  # 1 Myr in kpc/(km/s)
 
 IC_NAME = "sedov_ics.hdf5"
 
@@ -147,7 +146,8 @@ def run(output: str | Path, n_side: int = 32, threads: int | None = None,
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m pesph.quickstart --output DIR``."""
-    parser = argparse.ArgumentParser(prog="python -m pesph.quickstart", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m pesph.quickstart",
+                                     description=__doc__.split("\n")[0])
     parser.add_argument("-o", "--output", default="pesph_quickstart", help="output directory")
     parser.add_argument("--n-side", type=int, default=32, help="particles per box side (even)")
     parser.add_argument("-t", "--threads", type=int, default=None, help="OpenMP threads")

@@ -134,7 +134,8 @@ def coerce(value: Any, annotation: Any) -> Any:
                 out.append(_coerce_scalar(item, item_tp))
             except ValueError as exc:
                 why = f" ({exc})" if str(exc) else ""
-                raise ValueError(f"item {k}: expected {_type_name(item_tp)}, got {item!r}{why}") from None
+                raise ValueError(f"item {k}: expected {_type_name(item_tp)}, "
+                                 f"got {item!r}{why}") from None
         return out
     try:
         return _coerce_scalar(value, tp)

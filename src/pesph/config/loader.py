@@ -125,7 +125,8 @@ def read_yaml(path: str | os.PathLike) -> dict:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"{path}: invalid YAML: {where}{' '.join(str(problem).split())}") from None
+        problem = " ".join(str(problem).split())
+        raise ConfigError(f"{path}: invalid YAML: {where}{problem}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -206,7 +207,8 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<config>",
             obj.preset = preset_name
         for f in section_fields(cls):
             if f.metadata.get("required") and getattr(obj, f.name) is None:
-                raise fail(source, f"{name}.{f.name}", f"missing required parameter ({f.metadata['doc']})")
+                raise fail(source, f"{name}.{f.name}",
+                           f"missing required parameter ({f.metadata['doc']})")
         for key, problem in getattr(obj, "_check", lambda: ())():
             raise fail(source, f"{name}.{key}", problem)
         sections[name] = obj

@@ -159,7 +159,8 @@ def read_restart(path: str | os.PathLike) -> RestartData:
             text = f["UsedParameters"][()]
             meta = json.loads(f.attrs.get("meta", "{}"))
         except (OSError, KeyError) as exc:
-            raise InputError(f"{path}: damaged restart file: {' '.join(str(exc).split())}") from None
+            why = " ".join(str(exc).split())
+            raise InputError(f"{path}: damaged restart file: {why}") from None
     return RestartData(state, text.decode() if isinstance(text, bytes) else str(text), meta)
 
 
