@@ -224,6 +224,18 @@ def test_read_ic_file_level_errors(tmp_path):
         read_ic(tmp_path / "nobox.hdf5", periodic=True)
 
 
+@pytest.mark.parametrize("attr,value,pattern", [
+    ("NumFilesPerSnapshot", 4, r"multi-file initial conditions are not supported"),
+    ("Flag_Entropy_ICs", 1, r"Flag_Entropy_ICs is set \(InternalEnergy holds entropy\)"),
+])
+def test_read_ic_refuses_unsupported_gadget_variants(tmp_path, attr, value, pattern):
+    path = make_ic(tmp_path / "ic.hdf5")
+    with h5py.File(path, "a") as f:
+        f["Header"].attrs[attr] = value
+    with pytest.raises(InputError, match=pattern):
+        read_ic(path)
+
+
 def _state():
     rng = np.random.default_rng(3)
     return {

@@ -120,6 +120,14 @@ def read_ic(path: str | os.PathLike, periodic: bool = False,
     with _open_hdf5(path, "initial-condition") as f:
         if "PartType0" not in f:
             raise InputError(f"{path}: missing group PartType0 (no gas particles)")
+        hdr = f["Header"].attrs if "Header" in f else {}
+        if int(np.asarray(hdr.get("NumFilesPerSnapshot", 1)).reshape(-1)[0]) > 1:
+            raise InputError(f"{path}: Header/NumFilesPerSnapshot > 1: multi-file initial "
+                             "conditions are not supported; merge them into one file")
+        if int(np.asarray(hdr.get("Flag_Entropy_ICs", 0)).reshape(-1)[0]) != 0:
+            # GADGET then stores the entropic function in InternalEnergy: refuse, not misread.
+            raise InputError(f"{path}: Header/Flag_Entropy_ICs is set (InternalEnergy holds "
+                             "entropy); give specific internal energy instead")
         gas = f["PartType0"]
         for other in sorted(k for k in f if k.startswith("PartType") and k != "PartType0"):
             log.warning("%s: ignoring %s (the engine handles gas only)", path, other)
