@@ -103,8 +103,8 @@ def test_sigint_subprocess_writes_restart_and_restart_completes(tmp_path):
     pytest.importorskip("pesph._engine")
     blast_ic(tmp_path / "ic.hdf5", n_side=8)
     # Long enough that the run is still stepping when the signal arrives.
-    p = params_file(tmp_path, "ic.hdf5", TimeIntegration={"time_end": 0.2, "courant": 0.01},
-                    Snapshots={"delta_time": 0.1})
+    p = params_file(tmp_path, "ic.hdf5", TimeIntegration={"time_end": 0.5, "courant": 0.01},
+                    Snapshots={"delta_time": 0.25})
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "pesph.cli", "run", str(p), "-o", str(tmp_path / "o"),
            "--threads", "1"]
@@ -124,7 +124,7 @@ def test_sigint_subprocess_writes_restart_and_restart_completes(tmp_path):
     proc = subprocess.run(cmd + ["--restart"], env=env, capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "run complete at t = 0.2" in proc.stdout
+    assert "run complete at t = 0.5" in proc.stdout
     assert (tmp_path / "o" / "snapshot_0002.hdf5").exists()
 
 
