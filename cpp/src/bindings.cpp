@@ -98,14 +98,26 @@ NB_MODULE(_engine, m) {
            },
            "params"_a, "pos"_a, "vel"_a, "mass"_a, "u"_a, "h"_a, "ids"_a)
       .def("step",
-           [](Engine& e) {
+           [](Engine& e, nb::object hook) {
              pesph::StepInfo s;
+             bool more;
              {
                nb::gil_scoped_release release;
-               s = e.step();
+               more = e.step_forces(s);
+             }
+             if (more) {
+               if (!hook.is_none()) hook(nb::cast(&e, nb::rv_policy::reference));
+               nb::gil_scoped_release release;
+               e.step_finish(s);
              }
              return step_info(s);
-           })
+           },
+           "hook"_a = nb::none(),
+           "One step. `hook(engine)`, if given, runs after the forces and before the kicks: it may "
+           "read the active particles and call add_entropy_rate() (subgrid modules).")
+      .def("add_entropy_rate",
+           [](Engine& e, std::vector<std::uint32_t> idx, std::vector<double> r) { e.add_entropy_rate(idx, r); },
+           "indices"_a, "dAdt"_a)
       .def("run_until",
            [](Engine& e, double t_stop, long long max_steps) {
              long long done = 0;
@@ -149,6 +161,8 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("v_sig", [](Engine& e) { return view(e, e.p.v_sig, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("sound_speed", [](Engine& e) { return view(e, e.p.csound, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("active", [](Engine& e) { return view(e, e.p.active, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("gradh_q", [](Engine& e) { return view(e, e.p.gradh_q, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("volume_weight", [](Engine& e) { return view(e, e.p.xvol, 1); }, nb::keep_alive<0, 1>())
       .def("conserved",
            [](const Engine& e) {
              const auto c = e.conserved();

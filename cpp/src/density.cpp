@@ -54,12 +54,14 @@ struct NeighbourList {
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
 /// the h iteration then re-sums only this short list).
-inline void filter_candidates(const Particles& p, std::size_t i, double R, const std::uint32_t* cand,
-                              const double* xs, std::size_t nc, NeighbourList& nl) {
+inline void filter_candidates(const Particles& p, const MinImage& img, std::size_t i, double R,
+                              const std::uint32_t* cand, const double* xs, std::size_t nc,
+                              NeighbourList& nl) {
   nl.clear();
   const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2], R2 = R * R;
   for (std::size_t k = 0; k < nc; ++k) {
-    const double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+    double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+    img.apply(dx, dy, dz);
     const double r2 = dx * dx + dy * dy + dz * dz;
     if (r2 < R2) {
       nl.j.push_back(cand[k]);
@@ -135,6 +137,10 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
   Particles& p = e.p;
   const EngineParams& prm = e.prm;
   const double Nd = prm.n_ngb, tol = prm.n_ngb_tolerance;
+  const MinImage img = e.tree.image();
+  // Supports must stay below half the periodic box for the minimum image to be exact.
+  double h_cap = prm.h_max;
+  if (prm.periodic) h_cap = std::min(h_cap, 0.4999 * std::min({prm.box_size[0], prm.box_size[1], prm.box_size[2]}));
   std::size_t total_iter = 0;
 #pragma omp parallel reduction(+ : total_iter)
   {
@@ -155,12 +161,12 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
         // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
         double R_cover = std::min(Rc, 1.15 * H);
-        filter_candidates(p, i, R_cover, buf.cand.data(), buf.xs.data(), buf.cand.size(), buf.nl);
+        filter_candidates(p, img, i, R_cover, buf.cand.data(), buf.xs.data(), buf.cand.size(), buf.nl);
         auto regather = [&](double radius) {  // grown past the list: gather around i alone
           const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
           R_cover = radius;
           e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2);
-          filter_candidates(p, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.cand2.size(), buf.nl);
+          filter_candidates(p, img, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.cand2.size(), buf.nl);
         };
         Sums s;
         bool at_bound = false;
@@ -185,7 +191,7 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
           else if (hi == 0.0 && Hn <= lo)
             Hn = 1.26 * lo;
           if (hi > 0.0 && hi - lo < 1e-7 * hi) { H = hi; break; }  // coincident particles
-          Hn = std::clamp(Hn, prm.h_min, prm.h_max);
+          Hn = std::clamp(Hn, prm.h_min, h_cap);
           if (Hn == H) { at_bound = true; break; }
           H = Hn;
         }

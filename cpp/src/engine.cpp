@@ -223,13 +223,11 @@ void Engine::drift_to(integertime_t ti_new) {
   ti_current = ti_new;
 }
 
-StepInfo Engine::step() {
-  StepInfo info;
-  if (ti_current >= max_ticks) {
-    info.time = time();
-    info.step = step_count;
-    return info;
-  }
+bool Engine::step_forces(StepInfo& info) {
+  info = StepInfo();
+  info.time = time();
+  info.step = step_count;
+  if (ti_current >= max_ticks) return false;
   integertime_t ti_next = max_ticks;
   for (std::size_t i = 0; i < p.n; ++i) ti_next = std::min(ti_next, p.ti_begin[i] + bin_ticks(p.bin[i]));
   const double t_prev = time();
@@ -257,18 +255,41 @@ StepInfo Engine::step() {
     Timer t(timers, "force");
     force();
   }
+  info.time = time();
+  info.dt = info.time - t_prev;
+  info.n_active = n_active;
+  in_step_ = true;
+  return true;
+}
+
+void Engine::step_finish(StepInfo& info) {
   {
     Timer t(timers, "timestep");
     assign_timesteps();
     info.n_woken = limiter_wakeup();
   }
+  in_step_ = false;
   ++step_count;
-  info.time = time();
-  info.dt = info.time - t_prev;
   info.step = step_count;
-  info.n_active = n_active;
   last = info;
+}
+
+StepInfo Engine::step() {
+  StepInfo info;
+  if (step_forces(info)) step_finish(info);
   return info;
+}
+
+void Engine::add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt) {
+  if (!in_step_) throw std::logic_error("add_entropy_rate: only valid inside a step hook");
+  if (idx.size() != dAdt.size()) throw std::invalid_argument("add_entropy_rate: lengths differ");
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const auto j = idx[k];
+    if (j >= p.n || !p.active[j])
+      throw std::invalid_argument("add_entropy_rate: particle " + std::to_string(j) + " is not active");
+    if (!std::isfinite(dAdt[k])) throw std::invalid_argument("add_entropy_rate: non-finite rate");
+    p.dAdt[j] += dAdt[k];
+  }
 }
 
 Conserved Engine::conserved() const {

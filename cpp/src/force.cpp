@@ -33,6 +33,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
   const EngineParams& prm = e.prm;
   const double dcl = prm.density_contrast_limit, alpha_c = prm.alpha_cond;
   const bool constant_alpha = prm.viscosity_e == Viscosity::constant;
+  const MinImage img = e.tree.image();
 #pragma omp parallel
   {
     std::vector<std::uint32_t> cand;
@@ -59,7 +60,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         int min_bin = 127;
         for (std::size_t k = 0; k < nc; ++k) {
           const std::uint32_t j = cand[k];
-          const double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+          double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+          img.apply(dx, dy, dz);
           const double r2 = dx * dx + dy * dy + dz * dz;
           const double Hj = p.h[j];
           if (j == i || (r2 >= Hi2 && r2 >= Hj * Hj)) continue;

@@ -14,6 +14,7 @@ template <class Source, class F>
 void for_each_pair(const Engine& e, Source is_source, F&& f) {
   const Particles& p = e.p;
   const auto& leaves = e.tree.leaves;
+  const MinImage img = e.tree.image();
 #pragma omp parallel
   {
     std::vector<std::uint32_t> cand;
@@ -33,8 +34,9 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
         for (std::size_t k = 0; k < cand.size(); ++k) {
           const std::uint32_t j = cand[k];
           if (j == i) continue;
-          const double dx = p.pos[3 * i] - xs[3 * k], dy = p.pos[3 * i + 1] - xs[3 * k + 1],
-                       dz = p.pos[3 * i + 2] - xs[3 * k + 2];
+          double dx = p.pos[3 * i] - xs[3 * k], dy = p.pos[3 * i + 1] - xs[3 * k + 1],
+                 dz = p.pos[3 * i + 2] - xs[3 * k + 2];
+          img.apply(dx, dy, dz);
           const double r2 = dx * dx + dy * dy + dz * dz;
           if (r2 < Hi2 || r2 < p.h[j] * p.h[j]) f(t, i, j, r2);
         }
@@ -253,7 +255,8 @@ std::size_t Engine::neighbour_count(std::size_t i) {
   tree.gather(pt, pt, p.h[i], false, p, cand, xs);
   std::size_t count = 0;
   for (std::size_t k = 0; k < cand.size(); ++k) {
-    const double dx = pt[0] - xs[3 * k], dy = pt[1] - xs[3 * k + 1], dz = pt[2] - xs[3 * k + 2];
+    double dx = pt[0] - xs[3 * k], dy = pt[1] - xs[3 * k + 1], dz = pt[2] - xs[3 * k + 2];
+    tree.image().apply(dx, dy, dz);
     if (dx * dx + dy * dy + dz * dz < p.h[i] * p.h[i]) ++count;
   }
   return count;

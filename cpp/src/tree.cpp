@@ -170,7 +170,6 @@ void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& 
                   std::vector<double>& xs) const {
   idx.clear();
   xs.clear();
-  const std::array<double, 3> centre{0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])};
   std::int32_t stack[512];
   int top = 0;
   stack[top++] = 0;
@@ -181,15 +180,7 @@ void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& 
     if (nd.n_children == 0) {
       for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
         idx.push_back(j);
-        for (int k = 0; k < 3; ++k) {
-          double x = p.pos[3 * j + k];
-          if (periodic) {
-            const double d = x - centre[k];
-            if (d > 0.5 * box[k]) x -= box[k];
-            else if (d < -0.5 * box[k]) x += box[k];
-          }
-          xs.push_back(x);
-        }
+        for (int k = 0; k < 3; ++k) xs.push_back(p.pos[3 * j + k]);
       }
     } else {
       for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;

@@ -45,6 +45,15 @@ class Engine {
   double time() const { return time_of(ti_current); }
 
   StepInfo step();
+  /// The step in two halves, so that subgrid modules (cooling, star formation) can act on the
+  /// active particles between the force computation and the kicks (GADGET-2's order):
+  /// step_forces() drifts, builds the tree and computes densities and forces; step_finish() kicks,
+  /// assigns new time-steps and applies the limiter. Returns false from step_forces() at the end.
+  bool step_forces(StepInfo& info);
+  void step_finish(StepInfo& info);
+  /// Add to dA/dt of particles active in the current step (e.g. radiative cooling over the step
+  /// that just ended, as an entropy rate); only valid between step_forces() and step_finish().
+  void add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt);
   Conserved conserved() const;
 
   /// Feedback hook (Durier & Dalla Vecchia 2012): end the particles' steps now and put them on the
@@ -76,6 +85,7 @@ class Engine {
   void guess_smoothing_lengths(std::int32_t node, double inherited);
   std::vector<std::int32_t> active_leaves() const;
 
+  bool in_step_ = false;     ///< between step_forces() and step_finish()
   std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for the density loop
 };
 

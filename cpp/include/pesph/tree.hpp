@@ -12,6 +12,19 @@
 
 namespace pesph {
 
+/// Minimum-image convention for separations in a periodic box (no-op otherwise). Valid while
+/// kernel supports are below half the box, which the density loop enforces.
+struct MinImage {
+  bool on = false;
+  double L[3] = {1, 1, 1}, half[3] = {0.5, 0.5, 0.5};
+  inline void apply(double& dx, double& dy, double& dz) const {
+    if (!on) return;
+    if (dx > half[0]) dx -= L[0]; else if (dx < -half[0]) dx += L[0];
+    if (dy > half[1]) dy -= L[1]; else if (dy < -half[1]) dy += L[1];
+    if (dz > half[2]) dz -= L[2]; else if (dz < -half[2]) dz += L[2];
+  }
+};
+
 struct TreeNode {
   std::array<double, 3> lo, hi;  ///< tight bounding box of the particles
   double h_max = 0.0;            ///< max H of the particles (for symmetric force searches)
@@ -29,6 +42,12 @@ class Tree {
 
   /// Sort particles by Morton key (permuting them in place) and build the tree. O(N log N).
   void build(Particles& p, const EngineParams& prm);
+  MinImage image() const {
+    MinImage m;
+    m.on = periodic;
+    for (int k = 0; k < 3; ++k) { m.L[k] = box[k]; m.half[k] = 0.5 * box[k]; }
+    return m;
+  }
   /// Recompute h_max bottom-up after the density loop changed H.
   void update_h_max(const Particles& p);
 
@@ -48,8 +67,9 @@ class Tree {
   }
 
   /// Collect particles of leaves within `radius` of the box [lo, hi] (gather search), or, when
-  /// `symmetric`, within max(radius, node h_max) (force search). Positions are written shifted to
-  /// the periodic image nearest the box centre, so that callers use plain differences.
+  /// `symmetric`, within max(radius, node h_max) (force search). Callers take separations with
+  /// image().apply(), which is exact for any group size (a shift relative to the group centre is
+  /// not, once the group plus the search radius exceed half the box, e.g. in thin slabs).
   void gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
               bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
               std::vector<double>& xs) const;
