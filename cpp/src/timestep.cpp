@@ -205,12 +205,13 @@ std::size_t Engine::limiter_wakeup() {
 }
 
 void Engine::wake(const std::vector<std::uint32_t>& idx) {
-  timebin_t bmin = timebin_t(max_bin);
-  for (std::size_t i = 0; i < p.n; ++i) bmin = std::min(bmin, p.bin[i]);
-  for (auto j : idx) {
+  // Durier & Dalla Vecchia 2012 / seed §2.5: a particle hit by feedback ends its step now and
+  // gets a step from its current state (its signal velocity is updated by set_u; the acceleration
+  // is the last one computed, re-evaluated at the next sync point). Neighbours more than
+  // limiter_bins above it are woken in turn by the limiter cascade.
+  for (auto j : idx)
     if (j >= p.n) throw std::out_of_range("wake: particle index " + std::to_string(j) + " out of range");
-    truncate_step(j, bmin);
-  }
+  for (auto j : idx) truncate_step(j, std::min(p.bin[j], criteria_bin(j)));
   if (prm.limiter && !idx.empty()) {
     std::fill(p.active.begin(), p.active.end(), 0);
     for (auto j : idx) p.active[j] = 1;
@@ -227,11 +228,14 @@ void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<doub
     if (!(u_new[k] > 0.0) || !std::isfinite(u_new[k]))
       throw std::invalid_argument("set_u: internal energy must be positive and finite");
     const double A = (prm.gamma - 1.0) * u_new[k] / std::pow(p.rho_thermo[j], prm.gamma - 1.0);
+    const double c_old = p.csound[j];
     // The new entropy holds from now on: both the kicked and the predicted values take it.
     p.entropy[j] = A;
     p.entropy_pred[j] = A;
     p.dAdt[j] = 0.0;
     update_thermo(j);
+    // The particle's own sound speed enters its signal velocity once (c_i + c_j - 3 w_ij).
+    p.v_sig[j] = std::max(p.v_sig[j] - c_old + p.csound[j], 2.0 * p.csound[j]);
   }
   wake(idx);
 }
