@@ -10,10 +10,14 @@ from pathlib import Path
 
 import pytest
 
+import pesph
+
 from frontend_helpers import blast_ic, params_file
 from pesph import cli
 
-SRC = str(Path(__file__).resolve().parents[1] / "src")
+# Where the pesph under test lives (src/ in a developer tree, site-packages after `pip install .`),
+# so that subprocesses import the same package.
+SRC = str(Path(pesph.__file__).resolve().parents[1])
 
 
 def run_cli(capsys, *argv):

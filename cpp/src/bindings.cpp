@@ -222,7 +222,9 @@ NB_MODULE(_engine, m) {
              return copy_to_numpy(v.data(), v.size(), 1);
            })
       .def("compute_density", [](Engine& e) { nb::gil_scoped_release r; e.compute_density_all(); })
-      .def("neighbour_count", &Engine::neighbour_count, "i"_a);
+      .def("neighbour_count", &Engine::neighbour_count, "i"_a)
+      .def("memory_bytes", &Engine::memory_bytes,
+           "Bytes held by particle arrays, tree and scratch (excludes transient per-step buffers).");
 
   m.def("kernel_w",
         [](const std::string& name, std::vector<double> q) {

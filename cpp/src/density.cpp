@@ -54,12 +54,14 @@ struct NeighbourList {
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
 /// the h iteration then re-sums only this short list).
-inline void filter_candidates(const Particles& p, const MinImage& img, std::size_t i, double R,
-                              const std::uint32_t* cand, const double* xs, std::size_t nc,
-                              NeighbourList& nl) {
+inline void filter_candidates(const Tree& tree, const Particles& p, const MinImage& img, std::size_t i,
+                              double R, const std::uint32_t* cand, const double* xs,
+                              const std::vector<LeafRange>& ranges, NeighbourList& nl) {
   nl.clear();
   const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2], R2 = R * R;
-  for (std::size_t k = 0; k < nc; ++k) {
+  for (const LeafRange& lr : ranges) {
+    if (tree.point_dist2(&p.pos[3 * i], tree.nodes[lr.node]) >= R2) continue;
+  for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
     double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
     img.apply(dx, dy, dz);
     const double r2 = dx * dx + dy * dy + dz * dz;
@@ -68,6 +70,7 @@ inline void filter_candidates(const Particles& p, const MinImage& img, std::size
       nl.dx.push_back(dx); nl.dx.push_back(dy); nl.dx.push_back(dz);
       nl.r2.push_back(r2);
     }
+  }
   }
 }
 
@@ -128,6 +131,7 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
 struct LocalBuffers {
   std::vector<std::uint32_t> cand, cand2;
   std::vector<double> xs, xs2;
+  std::vector<LeafRange> ranges, ranges2;
   NeighbourList nl;
 };
 
@@ -154,19 +158,19 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
       if (Hmax <= 0.0) continue;
       // Margin so that most h iterations stay inside the one candidate list of the leaf.
       double Rc = 1.15 * Hmax;
-      e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs);
+      e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs, &buf.ranges);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!(all || p.active[i])) continue;
         double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
         // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
         double R_cover = std::min(Rc, 1.15 * H);
-        filter_candidates(p, img, i, R_cover, buf.cand.data(), buf.xs.data(), buf.cand.size(), buf.nl);
+        filter_candidates(e.tree, p, img, i, R_cover, buf.cand.data(), buf.xs.data(), buf.ranges, buf.nl);
         auto regather = [&](double radius) {  // grown past the list: gather around i alone
           const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
           R_cover = radius;
-          e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2);
-          filter_candidates(p, img, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.cand2.size(), buf.nl);
+          e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2, &buf.ranges2);
+          filter_candidates(e.tree, p, img, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.ranges2, buf.nl);
         };
         Sums s;
         bool at_bound = false;

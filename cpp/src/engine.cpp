@@ -309,6 +309,16 @@ Conserved Engine::conserved() const {
   return c;
 }
 
+std::size_t Engine::memory_bytes() {
+  std::size_t b = 0;
+  p.for_each_array([&](const char*, auto& v, int) {
+    b += v.capacity() * sizeof(typename std::decay_t<decltype(v)>::value_type);
+  });
+  b += tree.nodes.capacity() * sizeof(TreeNode) + tree.leaves.capacity() * sizeof(std::int32_t);
+  b += mS_.capacity() * sizeof(double);
+  return b;
+}
+
 void Engine::compute_density_all() {
   std::fill(p.active.begin(), p.active.end(), 1);
   rebuild_tree();

@@ -38,6 +38,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
   {
     std::vector<std::uint32_t> cand;
     std::vector<double> xs;
+    std::vector<LeafRange> ranges;
 #pragma omp for schedule(dynamic, 4)
     for (std::size_t l = 0; l < leaves.size(); ++l) {
       const TreeNode& leaf = e.tree.nodes[leaves[l]];
@@ -45,8 +46,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
         if (p.active[i]) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
-      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs);
-      const std::size_t nc = cand.size();
+      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!p.active[i]) continue;
         const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
@@ -57,8 +57,12 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         const double alpha_i = constant_alpha ? prm.alpha : p.alpha[i], B_i = p.balsara[i];
         const double P_i = p.pressure[i], u_i = p.u[i];
         double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 2.0 * c_i;
-        int min_bin = 127;
-        for (std::size_t k = 0; k < nc; ++k) {
+        int min_bin = 127, max_bin_ngb = 0;
+        for (const LeafRange& lr : ranges) {
+          const TreeNode& cl = e.tree.nodes[lr.node];
+          const double R = std::max(Hi, cl.h_max);
+          if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
+        for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
           const std::uint32_t j = cand[k];
           double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
           img.apply(dx, dy, dz);
@@ -109,6 +113,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
           ay -= fac * dy;
           az -= fac * dz;
           min_bin = std::min<int>(min_bin, p.bin[j]);
+          max_bin_ngb = std::max<int>(max_bin_ngb, p.bin[j]);
+        }
         }
         p.acc[3 * i] = ax;
         p.acc[3 * i + 1] = ay;
@@ -116,6 +122,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         p.dAdt[i] = (u_i > 0.0 ? p.entropy_pred[i] / u_i : 0.0) * du;
         p.v_sig[i] = vsig_max;
         p.min_ngb_bin[i] = timebin_t(std::min(min_bin, 127));
+        p.max_ngb_bin[i] = timebin_t(max_bin_ngb);
       }
     }
   }

@@ -19,6 +19,7 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
   {
     std::vector<std::uint32_t> cand;
     std::vector<double> xs;
+    std::vector<LeafRange> ranges;
     const int t = omp_get_thread_num();
 #pragma omp for schedule(dynamic, 4)
     for (std::size_t l = 0; l < leaves.size(); ++l) {
@@ -27,11 +28,15 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
         if (is_source(i)) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
-      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs);
+      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!is_source(i)) continue;
         const double Hi2 = p.h[i] * p.h[i];
-        for (std::size_t k = 0; k < cand.size(); ++k) {
+        for (const LeafRange& lr : ranges) {
+          const TreeNode& cl = e.tree.nodes[lr.node];
+          const double R = std::max(p.h[i], cl.h_max);
+          if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
+        for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
           const std::uint32_t j = cand[k];
           if (j == i) continue;
           double dx = p.pos[3 * i] - xs[3 * k], dy = p.pos[3 * i + 1] - xs[3 * k + 1],
@@ -39,6 +44,7 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
           img.apply(dx, dy, dz);
           const double r2 = dx * dx + dy * dy + dz * dz;
           if (r2 < Hi2 || r2 < p.h[j] * p.h[j]) f(t, i, j, r2);
+        }
         }
       }
     }
@@ -178,7 +184,14 @@ std::size_t Engine::limiter_wakeup() {
   if (!prm.limiter) return 0;
   const int lim = prm.limiter_bins;
   const int nthreads = omp_get_max_threads();
-  std::vector<std::uint8_t> source(p.active.begin(), p.active.end());
+  // Only active particles whose new bin is more than limiter_bins below the largest bin among
+  // their neighbours (+1: a neighbour active now may have grown one bin) can need a wake-up; in
+  // most steps there are none and the neighbour pass is skipped.
+  std::vector<std::uint8_t> source(p.n, 0);
+  std::size_t n_sources = 0;
+  for (std::size_t i = 0; i < p.n; ++i)
+    if (p.active[i] && p.max_ngb_bin[i] + 1 > p.bin[i] + lim) { source[i] = 1; ++n_sources; }
+  if (n_sources == 0) return 0;
   std::size_t n_changed_total = 0;
   for (int round = 0; round < 64; ++round) {
     std::vector<std::vector<std::pair<std::uint32_t, timebin_t>>> found(nthreads);

@@ -167,9 +167,10 @@ void Tree::update_h_max(const Particles& p) {
 
 void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
                   bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
-                  std::vector<double>& xs) const {
+                  std::vector<double>& xs, std::vector<LeafRange>* ranges) const {
   idx.clear();
   xs.clear();
+  if (ranges) ranges->clear();
   std::int32_t stack[512];
   int top = 0;
   stack[top++] = 0;
@@ -178,6 +179,9 @@ void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& 
     const double r = symmetric ? std::max(radius, nd.h_max) : radius;
     if (box_dist2(lo, hi, nd) >= r * r) continue;
     if (nd.n_children == 0) {
+      if (ranges)
+        ranges->push_back({std::int32_t(&nd - nodes.data()), std::uint32_t(idx.size()),
+                           std::uint32_t(idx.size() + nd.count)});
       for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
         idx.push_back(j);
         for (int k = 0; k < 3; ++k) xs.push_back(p.pos[3 * j + k]);

@@ -55,6 +55,8 @@ class Engine {
   /// that just ended, as an entropy rate); only valid between step_forces() and step_finish().
   void add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt);
   Conserved conserved() const;
+  /// Bytes held by the particle arrays, the tree and the scratch buffers.
+  std::size_t memory_bytes();
 
   /// Feedback hook (Durier & Dalla Vecchia 2012): end the particles' steps now and put them on the
   /// shortest step in use, so their forces and steps are recomputed at the next sync point.

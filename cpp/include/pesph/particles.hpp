@@ -52,7 +52,7 @@ struct Particles {
   std::vector<integertime_t> ti_begin;    ///< start of the particle's current step
   std::vector<integertime_t> ti_density;  ///< when rho/Y/h were last computed
   std::vector<timebin_t> bin;
-  std::vector<timebin_t> min_ngb_bin;
+  std::vector<timebin_t> min_ngb_bin, max_ngb_bin;  ///< extreme bins among force neighbours
   std::vector<std::uint8_t> active;
 
   void resize(std::size_t count);
@@ -72,7 +72,8 @@ struct Particles {
     f("rho_thermo", rho_thermo, 1); f("u", u, 1); f("csound", csound, 1);
     f("alpha", alpha, 1); f("balsara", balsara, 1); f("v_sig", v_sig, 1);
     f("ti_begin", ti_begin, 1); f("ti_density", ti_density, 1);
-    f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1); f("active", active, 1);
+    f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1);
+    f("max_ngb_bin", max_ngb_bin, 1); f("active", active, 1);
   }
 };
 

@@ -33,6 +33,12 @@ struct TreeNode {
   std::int32_t n_children = 0;    ///< 0 for a leaf
 };
 
+/// A candidate leaf in a gather list: its node and its slice [begin, end) of the list.
+struct LeafRange {
+  std::int32_t node;
+  std::uint32_t begin, end;
+};
+
 class Tree {
  public:
   std::vector<TreeNode> nodes;
@@ -72,7 +78,21 @@ class Tree {
   /// not, once the group plus the search radius exceed half the box, e.g. in thin slabs).
   void gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
               bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
-              std::vector<double>& xs) const;
+              std::vector<double>& xs, std::vector<LeafRange>* ranges = nullptr) const;
+
+  /// Squared distance from a point to a node's box (minimum image): lets a particle skip whole
+  /// candidate leaves of its group's list with one test instead of one per particle.
+  inline double point_dist2(const double* x, const TreeNode& b) const {
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double c = 0.5 * (b.lo[k] + b.hi[k]), e = 0.5 * (b.hi[k] - b.lo[k]);
+      double d = std::abs(x[k] - c);
+      if (periodic && d > 0.5 * box[k]) d = box[k] - d;
+      d -= e;
+      if (d > 0.0) d2 += d * d;
+    }
+    return d2;
+  }
 
  private:
   void build_node(const Particles& p, const std::vector<std::uint64_t>& keys, std::int32_t node,
