@@ -50,6 +50,7 @@ def test_sedov_metrics_exact_and_wrong():
     _check_json(m)
     assert m["R_s_analytic"] == pytest.approx(1.184, abs=1e-3)
     assert abs(m["shock_radius"]["error"]) < 0.03
+    assert abs(m["shock_front_radius"]["error"]) < 0.02
     assert m["l1_density"]["value"] == pytest.approx(0.0, abs=1e-12)
     assert 0.7 < m["peak_density"]["value"] <= 1.0  # binning lowers the exact 4 rho0 jump a bit
     # energy: with the ICs' u and no motion the total is E_total (error 0); heat by 1 % -> 1 %

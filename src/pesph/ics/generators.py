@@ -150,7 +150,8 @@ def _two_layer_lattices(lo_1, hi_1, lo_2, hi_2, n_1_target, density_ratio):
 
 def make_kelvin_helmholtz(resolution: float = 1.0, seed: int = 0, rho_1: float = 1.0e-3,
                           v_rel: float = 160.0, dv_perturb: float = 8.0,
-                          wavelength: float = 128.0, gamma: float = 5.0 / 3.0) -> dict:
+                          wavelength: float = 128.0, gamma: float = 5.0 / 3.0,
+                          thickness: float = 8.0) -> dict:
     """Kelvin-Helmholtz shear layers of the seed's section 3.1 (Wengen test; validation.md).
 
     Geometry: periodic box 256 x 256 x 8 kpc. The dense cold layer (rho_1) fills
@@ -176,6 +177,11 @@ def make_kelvin_helmholtz(resolution: float = 1.0, seed: int = 0, rho_1: float =
     ~ 2 H at resolution 1/2 for the light layer); the periodic engine must allow that, or the
     run should use resolution >= 1.
 
+    ``thickness`` (kpc, default the seed's 8) changes only the slab's extent along z, keeping
+    the particle spacing of ``resolution``: reduced-resolution runs can keep the slab several
+    kernel radii thick (e.g. 8 kpc x resolution^(-1/3)); the problem is 2D, so the thickness
+    is not physical, but a slab thinner than ~2 H distorts the kernel sums.
+
     Returns
     -------
     dict
@@ -185,9 +191,9 @@ def make_kelvin_helmholtz(resolution: float = 1.0, seed: int = 0, rho_1: float =
         theory 2 pi / tau_KH), ``u_1``, ``u_2``, ``T_1_K``/``T_2_K`` (mu = 0.6), ``A_1``/``A_2``
         (entropic functions), ``output_times`` (tau_KH, 2 tau_KH).
     """
-    box = np.array([256.0, 256.0, 8.0])
+    box = np.array([256.0, 256.0, float(thickness)])
     lin = _linear(resolution)
-    n_target = 7.4e5 * resolution
+    n_target = 7.4e5 * resolution * thickness / 8.0
     # Dense layer holds 2/3 of the particles (equal masses, half the volume each).
     x_lo, x_hi = 64.0, 192.0
     dense, light = _two_layer_lattices((x_lo, 0, 0), (x_hi, box[1], box[2]),

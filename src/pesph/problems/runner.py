@@ -112,7 +112,7 @@ def build_parameters(name: str, ic: Mapping, ic_file: str | os.PathLike,
         ti["time_end"] = float(time_end)
         snaps = data.setdefault("Snapshots", {})
         if snaps.get("times") is not None:
-            kept = [t for t in snaps["times"] if t < time_end * (1 - 1e-9)]
+            kept = [t for t in snaps["times"] if t < time_end * (1 - 1e-6)]
             snaps["times"] = kept + [float(time_end)]
     init = data.setdefault("InitialConditions", {})
     init["file"] = os.fspath(Path(ic_file).resolve())
@@ -164,6 +164,8 @@ def analyse(name: str, snaps: Sequence[Mapping], params: Mapping, box, gamma: fl
                   "shock_radius": [m["shock_radius"]["value"] for m in per],
                   "R_s_analytic": [m["R_s_analytic"] for m in per],
                   "shock_radius_error": [m["shock_radius"]["error"] for m in per],
+                  "shock_front_radius": [m["shock_front_radius"]["value"] for m in per],
+                  "shock_front_radius_error": [m["shock_front_radius"]["error"] for m in per],
                   "energy_error": [m["energy"]["error"] for m in per]}
     elif key == "kelvin_helmholtz":
         a0 = prob.mode_amplitude(snaps[0]["pos"], snaps[0]["vel"], snaps[0]["mass"],
@@ -347,7 +349,8 @@ def _scheme_detail(config) -> str:
 #: Headline metrics of the comparison table: (key path, label). Paths index ``final`` or
 #: ``series`` of :func:`analyse`.
 TABLE_METRICS = {
-    "sedov": [("final.shock_radius", "R_peak / R_s - 1"), ("final.l1_density", "L1(rho)/rho_2"),
+    "sedov": [("final.shock_radius", "R_peak / R_s - 1"),
+              ("final.shock_front_radius", "R_front / R_s - 1"), ("final.l1_density", "L1(rho)/rho_2"),
               ("final.peak_density", "peak rho / rho_2"), ("final.energy", "dE / E")],
     "kelvin_helmholtz": [("series.growth_rate", "growth rate / sigma - 1"),
                          ("series.saturation_time", "t_sat / tau_KH"),
@@ -395,7 +398,7 @@ def metrics_table(name: str, runs: Mapping[str, Mapping]) -> str:
                 continue
             # Errors are relative errors (or ratios) where a reference exists, else the value.
             show = e["error"] if e.get("error") is not None and path.split(".")[-1] in (
-                "shock_radius", "energy", "growth_rate", "saturation_time",
+                "shock_radius", "shock_front_radius", "energy", "growth_rate", "saturation_time",
                 "half_mass_time") else e["value"]
             mark = "" if e.get("passed") is None else (" (ok)" if e["passed"] else " (fail)")
             row.append(_fmt(show) + mark)

@@ -50,6 +50,26 @@ def radii(snap: Mapping, params: Mapping, box=None) -> np.ndarray:
     return np.sqrt(np.sum(d**2, axis=1))
 
 
+def shock_front_radius(centres: np.ndarray, rho_bin: np.ndarray, counts: np.ndarray,
+                       i_peak: int, rho0: float) -> float:
+    """Radius of the shock front: outer half-maximum of the binned overdensity (kpc).
+
+    Outward of the densest bin, the first radius at which the binned density falls below
+    rho0 + (rho_peak - rho0) / 2 (linear interpolation between the two non-empty bins that
+    bracket it). For the similarity solution (a jump to 4 rho0 at R_s, seed Appendix A) this is
+    R_s up to the bin width; an SPH shell smoothed over a kernel radius H keeps its front near
+    R_s while its *peak* moves inward by a fraction of H, which is why both are reported.
+    """
+    ok = np.nonzero(counts > 0)[0]
+    ok = ok[ok >= i_peak]
+    level = rho0 + 0.5 * (rho_bin[i_peak] - rho0)
+    for a, b in zip(ok[:-1], ok[1:]):
+        if rho_bin[b] < level <= rho_bin[a]:
+            f = (rho_bin[a] - level) / (rho_bin[a] - rho_bin[b])
+            return float(centres[a] + f * (centres[b] - centres[a]))
+    return float("nan")
+
+
 def metrics(snap: Mapping, params: Mapping, time: float | None = None,
             gamma: float = 5.0 / 3.0, box=None, bin_width: float | None = None) -> dict:
     """Sedov diagnostics against the similarity solution (validation.md).
@@ -76,6 +96,7 @@ def metrics(snap: Mapping, params: Mapping, time: float | None = None,
     dict
         ``shock_radius``: radius of the peak of the binned density (refined by a parabola
         through the peak bin and its neighbours) vs R_s (error relative);
+        ``shock_front_radius``: :func:`shock_front_radius` vs R_s (error relative);
         ``l1_density``: binned L1 of rho over 0 < r < 1.2 R_s in units of the jump
         rho_2 = (gamma+1)/(gamma-1) rho0 (= 4 rho0 for gamma = 5/3), exact values averaged over
         the same particles; ``peak_density``: max binned rho / rho_2; ``energy``: total
@@ -104,6 +125,7 @@ def metrics(snap: Mapping, params: Mapping, time: float | None = None,
         curv = fm - 2 * f0 + fp
         if curv < 0:
             r_peak += float(np.clip(0.5 * (fm - fp) / curv, -0.5, 0.5)) * dr
+    r_front = shock_front_radius(centres, rho_bin, counts, i_peak, rho0)
     in_range = r < 1.2 * r_s
     l1 = binned_l1(r[in_range], rho[in_range], ref["rho"][in_range], edges, scale=rho_2)
     vel = np.asarray(snap["vel"], float)
@@ -113,6 +135,9 @@ def metrics(snap: Mapping, params: Mapping, time: float | None = None,
         "problem": NAME, "time": t, "R_s_analytic": r_s, "bin_width": dr,
         "shock_radius": metric(r_peak, r_s, r_peak / r_s - 1.0, TOLERANCES["shock_radius"],
                                "radius of the densest radial bin vs xi0 (E t^2/rho0)^(1/5)"),
+        "shock_front_radius": metric(r_front, r_s, r_front / r_s - 1.0,
+                                     TOLERANCES["shock_radius"],
+                                     "outer half-maximum of the binned overdensity vs R_s"),
         "l1_density": metric(l1, 0.0, l1, TOLERANCES["l1_density"],
                              "binned L1(rho)/rho_2 over r < 1.2 R_s"),
         "peak_density": metric(float(rho_bin[i_peak] / rho_2), 1.0,
