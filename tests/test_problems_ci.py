@@ -34,7 +34,7 @@ def test_sedov_desph_shock_radius_and_energy(tmp_path):
     ser = m["series"]
     assert len(ser["time"]) == 3  # 5, 10, 20 Myr
     for t, front, peak in zip(ser["time_Myr"], ser["shock_front_radius_error"],
-                              ser["shock_radius_error"]):
+                              ser["shock_radius_error"], strict=True):
         if t > 9:
             assert abs(front) < 0.05, (t, front)
             assert abs(peak) < 0.10, (t, peak)
@@ -197,7 +197,7 @@ def test_sedov_full_compare(tmp_path):
     seed's poor shock capturer and is only required to finish."""
     out = compare("sedov", resolution=0.125, output=tmp_path / "s", threads=THREADS)
     d = out["desph"]["series"]
-    for t, err in zip(d["time_Myr"], d["shock_front_radius_error"]):
+    for t, err in zip(d["time_Myr"], d["shock_front_radius_error"], strict=True):
         if t > 9:
             assert abs(err) < 0.05, (t, err)
     assert abs(out["desph"]["final"]["energy"]["error"]) < 1e-2

@@ -350,7 +350,8 @@ def _scheme_detail(config) -> str:
 #: ``series`` of :func:`analyse`.
 TABLE_METRICS = {
     "sedov": [("final.shock_radius", "R_peak / R_s - 1"),
-              ("final.shock_front_radius", "R_front / R_s - 1"), ("final.l1_density", "L1(rho)/rho_2"),
+              ("final.shock_front_radius", "R_front / R_s - 1"),
+              ("final.l1_density", "L1(rho)/rho_2"),
               ("final.peak_density", "peak rho / rho_2"), ("final.energy", "dE / E")],
     "kelvin_helmholtz": [("series.growth_rate", "growth rate / sigma - 1"),
                          ("series.saturation_time", "t_sat / tau_KH"),
@@ -391,7 +392,7 @@ def metrics_table(name: str, runs: Mapping[str, Mapping]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for scheme, m in runs.items():
         row = [scheme, str(m["n_particles"]), f"{m['wall_seconds']:.0f}"]
-        for path, lab in cols:
+        for path, _label in cols:
             e = _lookup(m, path)
             if not isinstance(e, Mapping):
                 row.append("-")
@@ -501,8 +502,9 @@ def compare_figures(name: str, snaps: Mapping[str, Sequence[Mapping]], params: M
         fig.colorbar(im, ax=axes, shrink=0.6, label=r"log mean $\rho$ along y")
         save_figure(fig, output / "compare_blob.png")
         made.append("compare_blob.png")
-        prob.plot_series({s: (runs[s]["series"]["time"], runs[s]["series"]["cloud_mass_fraction"])
-                          for s in schemes}, output / "compare_blob_cloud_fraction.png")
+        prob.plot_series({s: (runs[s]["series"]["time"],
+                              runs[s]["series"]["cloud_mass_fraction"]) for s in schemes},
+                         output / "compare_blob_cloud_fraction.png")
         made.append("compare_blob_cloud_fraction.png")
     elif key == "sedov":
         fig, axes = new_figure(1, n, figsize=(4 * n, 3.3), squeeze=False, sharey=True)
@@ -570,7 +572,7 @@ def convergence(name: str = "gresho", resolutions: Sequence[float] = (1 / 64, 1 
                 scheme: str | None = None, output: str | os.PathLike = "convergence_output",
                 threads: int | None = None, overwrite: bool = False, seed: int = 0,
                 time_end: float | None = None, ic_kwargs: Mapping | None = None) -> dict:
-    """Gresho L1(v_phi) against resolution and its slope (:func:`pesph.problems.gresho.convergence`).
+    """Gresho L1(v_phi) against resolution and its slope (``pesph.problems.gresho.convergence``).
 
     Each resolution runs in ``output/res_<resolution>/``; ``output`` receives
     ``convergence.json`` and ``convergence.png`` (L1 vs n_side, log-log, with the fitted slope).
