@@ -110,6 +110,9 @@ void Engine::update_thermo(std::size_t i) {
     rho_th = y;
   }
   p.xvol[i] = x;
+  p.inv_x[i] = 1.0 / x;
+  p.q_over_x[i] = p.gradh_q[i] / x;
+  p.h_inv[i] = 1.0 / p.h[i];
   p.pressure[i] = P;
   p.P_over_y2[i] = P / (y * y);
   p.rho_thermo[i] = rho_th;

@@ -51,8 +51,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         if (!p.active[i]) continue;
         const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
         const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
-        const double Hi = p.h[i], Hi2 = Hi * Hi, hinv_i = 1.0 / Hi, hinv4_i = hinv_i * hinv_i * hinv_i * hinv_i;
-        const double x_i = p.xvol[i], q_over_x_i = p.gradh_q[i] / x_i, Poy2_i = p.P_over_y2[i];
+        const double Hi = p.h[i], Hi2 = Hi * Hi, hinv_i = p.h_inv[i], hinv4_i = hinv_i * hinv_i * hinv_i * hinv_i;
+        const double x_i = p.xvol[i], inv_x_i = p.inv_x[i], q_over_x_i = p.q_over_x[i], Poy2_i = p.P_over_y2[i];
         const double minv_i = 1.0 / p.mass[i], c_i = p.csound[i], rho_i = p.rho[i];
         const double alpha_i = constant_alpha ? prm.alpha : p.alpha[i], B_i = p.balsara[i];
         const double P_i = p.pressure[i], u_i = p.u[i];
@@ -76,14 +76,15 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
             Fi = K::sigma * hinv4_i * dw * rinv;
           }
           if (r < Hj) {
-            const double hinv_j = 1.0 / Hj;
+            const double hinv_j = p.h_inv[j];
             K::eval(r * hinv_j, w, dw);
             Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * dw * rinv;
           }
           const double x_j = p.xvol[j];
           // grad-h factors, clamping the volume-weight ratio (large entropy contrasts in PESPH).
-          const double f_ij = 1.0 - q_over_x_i * std::min(x_i / x_j, dcl);
-          const double f_ji = 1.0 - (p.gradh_q[j] / x_j) * std::min(x_j / x_i, dcl);
+          // Both are written with the same operands in the i-j and j-i evaluations (exact mirror).
+          const double f_ij = 1.0 - q_over_x_i * std::min(x_i * p.inv_x[j], dcl);
+          const double f_ji = 1.0 - p.q_over_x[j] * std::min(x_j * inv_x_i, dcl);
           const double pres = x_i * x_j * (Poy2_i * f_ij * Fi + p.P_over_y2[j] * f_ji * Fj) * minv_i;
           double fac = pres;
           const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];

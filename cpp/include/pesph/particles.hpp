@@ -48,6 +48,10 @@ struct Particles {
   std::vector<double> csound;
   std::vector<double> alpha, balsara;
   std::vector<double> v_sig;         ///< max signal velocity over neighbours
+  // Derived per step (update_thermo / density) so the pair loop multiplies instead of dividing.
+  std::vector<double> q_over_x;      ///< gradh_q / xvol
+  std::vector<double> inv_x;         ///< 1 / xvol
+  std::vector<double> h_inv;         ///< 1 / H
   // --- timeline ---
   std::vector<integertime_t> ti_begin;    ///< start of the particle's current step
   std::vector<integertime_t> ti_density;  ///< when rho/Y/h were last computed
@@ -71,6 +75,7 @@ struct Particles {
     f("xvol", xvol, 1); f("P_over_y2", P_over_y2, 1); f("pressure", pressure, 1);
     f("rho_thermo", rho_thermo, 1); f("u", u, 1); f("csound", csound, 1);
     f("alpha", alpha, 1); f("balsara", balsara, 1); f("v_sig", v_sig, 1);
+    f("q_over_x", q_over_x, 1); f("inv_x", inv_x, 1); f("h_inv", h_inv, 1);
     f("ti_begin", ti_begin, 1); f("ti_density", ti_density, 1);
     f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1);
     f("max_ngb_bin", max_ngb_bin, 1); f("active", active, 1);
