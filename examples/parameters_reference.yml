@@ -77,7 +77,9 @@ Runtime:
   threads: 0                  # OpenMP threads; 0 for the OpenMP default (--threads overrides)
 
 Cooling:                      # registered by pesph.cooling (docs/cooling.md)
-  enabled: false              # apply radiative cooling and photoheating (not yet coupled to the run loop)
+  enabled: false              # apply radiative cooling and photoheating in the run (docs/cooling.md "Using cooling in a run")
+  redshift: 0.0               # redshift of the UVB and CMB for non-cosmological runs (fixed during the run)
+  metallicity: 0.0            # metal mass fraction Z of every gas particle (absolute, e.g. 0.0129 solar in W09)
   uvb: hm12                   # UV background: hm12, hm01 (derived from the HM01 spectrum), fg09 or none
   metals: none                # metal-line cooling: none, cie, photoionised or wiersma09
   cie_table: sd93             # table for metals: cie: sd93 (Sutherland & Dopita 1993) or wiersma09 (z_collis)

@@ -37,7 +37,7 @@ from pesph.io import (latest_restart, particles_from_engine, read_ic, read_resta
 log = logging.getLogger("pesph")
 
 STAT_COLUMNS = ["time", "step", "mass", "px", "py", "pz", "Lx", "Ly", "Lz", "kinetic",
-                "thermal", "total", "rel_energy_error"]
+                "thermal", "total", "rel_energy_error", "radiated"]
 RESTART_NAME = "restart.hdf5"
 _OUR_OUTPUTS = ("used_parameters.yml", "statistics.csv", "timings.csv", "timings_summary.json",
                 "restart")
@@ -156,6 +156,8 @@ class Simulation:
         self._io_seconds = 0.0
         self._box = None
         self._status = "running"
+        #: the cooling hook (pesph.cooling.coupling.CoolingHook) when Cooling.enabled, else None
+        self.cooling = None
 
     # ------------------------------------------------------------------ setup
     def _prepare_output_dir(self, overwrite: bool) -> None:
@@ -197,8 +199,10 @@ class Simulation:
             meta = self._restart_data.meta
             self._box = meta.get("box_size")
             params = self._engine_params(self._box)
+            state = dict(self._restart_data.state)
+            cooling_state = state.pop("cooling", None)
             try:
-                engine = _engine.Engine.from_state(params, self._restart_data.state)
+                engine = _engine.Engine.from_state(params, state)
             except (ValueError, KeyError, TypeError) as exc:
                 raise InputError(f"{self.restart_path}: the engine cannot restore this restart "
                                  f"file: {exc}") from None
@@ -207,24 +211,42 @@ class Simulation:
             self._wall_before = float(meta.get("wall_seconds", 0.0))
             self._trim_csv("statistics.csv", engine.step_count)
             self._trim_csv("timings.csv", engine.step_count)
+            self._build_cooling()
+            if self.cooling is not None and cooling_state is not None:
+                self.cooling.set_state(cooling_state)
+            elif self.cooling is not None:
+                self.cooling.start(engine)
             log.info("restarted from %s at t = %g, step %d", self.restart_path, engine.time,
                      engine.step_count)
             return engine
-        cooling = cfg.sections.get("Cooling")
-        if cooling is not None and getattr(cooling, "enabled", False):
-            log.warning("Cooling.enabled is true, but the run loop does not apply cooling yet: "
-                        "this run is adiabatic")
+        self._build_cooling()
         data = read_ic(ic.file, ic.periodic, ic.box_size)
         self._box = data["box_size"]
         params = self._engine_params(self._box)
         h = np.full(len(data["u"]), ic.h_guess) if ic.h_guess is not None else data["h"]
         log.info("read %d gas particles from %s", len(data["u"]), ic.file)
         try:
-            return _engine.Engine(params, data["pos"], data["vel"], data["mass"], data["u"], h,
-                                  data["ids"])
+            engine = _engine.Engine(params, data["pos"], data["vel"], data["mass"], data["u"], h,
+                                    data["ids"])
         except ValueError as exc:
             raise InputError(f"{ic.file}: the engine rejected the initial conditions: "
                              f"{exc}") from None
+        if self.cooling is not None:
+            self.cooling.start(engine)
+        return engine
+
+    def _build_cooling(self) -> None:
+        """Create the cooling hook when ``Cooling.enabled`` (docs/cooling.md, "Using cooling")."""
+        cooling = self.config.sections.get("Cooling")
+        if cooling is None or not getattr(cooling, "enabled", False):
+            self.cooling = None
+            return
+        from pesph.cooling.coupling import CoolingHook
+
+        self.cooling = CoolingHook.from_config(self.config)
+        if cooling.cooling_timestep is not None:
+            log.warning("Cooling.cooling_timestep is set, but the engine has no time-step hook "
+                        "yet: the cooling time does not limit the steps of this run")
 
     def _engine_params(self, box):
         params = to_engine_params(self.config, box)
@@ -266,7 +288,10 @@ class Simulation:
                 "time": float(self.engine.time), "step": int(self.engine.step_count),
                 "box_size": self._box, "wall_seconds": self._wall_before + self._elapsed(),
                 "status": self._status}
-        write_restart(path, self.engine.get_state(), self.config, meta)
+        state = self.engine.get_state()
+        if self.cooling is not None:
+            state = dict(state, cooling=self.cooling.get_state())
+        write_restart(path, state, self.config, meta)
         self._io_seconds += _time.perf_counter() - t0
         return path
 
@@ -287,14 +312,16 @@ class Simulation:
     def _stat_row(self) -> list:
         c = self.engine.conserved()
         total = float(c["total"])
+        radiated = self.cooling.radiated_now(self.engine) if self.cooling is not None else 0.0
         if self._e0 is None:
             self._e0 = total
-        rel = (total - self._e0) / abs(self._e0) if self._e0 else 0.0
+        # Energy bookkeeping: what cooling radiated (net of photoheating) counts as kept.
+        rel = (total + radiated - self._e0) / abs(self._e0) if self._e0 else 0.0
         p = np.asarray(c["momentum"], dtype=float)
         L = np.asarray(c["angular_momentum"], dtype=float)
         return [repr(float(self.engine.time)), int(self.engine.step_count), repr(float(c["mass"])),
                 *map(repr, p.tolist()), *map(repr, L.tolist()), repr(float(c["kinetic"])),
-                repr(float(c["thermal"])), repr(total), repr(rel)]
+                repr(float(c["thermal"])), repr(total), repr(rel), repr(float(radiated))]
 
     # ------------------------------------------------------------------ loop
     def request_stop(self) -> None:
@@ -366,7 +393,11 @@ class Simulation:
                 self._io_seconds = 0.0
                 w0 = _time.perf_counter()
                 ti_before = eng.ti_current
-                info = eng.step()
+                if self.cooling is None:
+                    info = eng.step()
+                else:
+                    info = eng.step(self.cooling)
+                    self.cooling.after_step(eng)
                 if eng.ti_current == ti_before:
                     # Guard against a silent endless loop if the timeline cannot advance.
                     raise RuntimeError(f"the engine made no progress at t = {eng.time!r} "

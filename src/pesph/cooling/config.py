@@ -157,7 +157,14 @@ def _make_section():
     """
     from pesph.config.fields import param
 
-    fields = [("enabled", bool, param(False, "apply radiative cooling and photoheating"))]
+    fields = [
+        ("enabled", bool, param(False, "apply radiative cooling and photoheating in the run")),
+        # Run-coupling parameters (pesph.cooling.coupling), not part of CoolingConfig:
+        ("redshift", float, param(0.0, "redshift of the UVB and CMB for non-cosmological runs "
+                                  "(fixed during the run)", ge=0.0)),
+        ("metallicity", float, param(0.0, "metal mass fraction Z of every gas particle",
+                                     ge=0.0, lt=1.0)),
+    ]
     for f in dataclasses.fields(CoolingConfig):
         fields.append((f.name, _TYPES[f.type] if isinstance(f.type, str) else f.type,
                        param(f.default, FIELD_DOCS[f.name], **_CONSTRAINTS.get(f.name, {}))))
@@ -194,9 +201,9 @@ def cooling_section_class():
 def register_yaml_section() -> type:
     """Register the ``Cooling:`` section with ``pesph.config`` and return its class.
 
-    Not done at import time on purpose: the front end's reference parameter file
-    (examples/parameters_reference.yml, owned by the front end) must first gain a ``Cooling:``
-    block, or its "every parameter documented" test fails. See docs/cooling.md §3 for the block.
+    The front end's loader calls it when it loads its section plugins
+    (``pesph.config.loader._SECTION_PLUGINS``); examples/parameters_reference.yml documents the
+    block (docs/cooling.md §3).
     """
     from pesph.config.sections import SECTIONS, register_section
 
