@@ -18,6 +18,7 @@ from pesph.cooling import CoolingConfig, CoolingModel, u_from_T
 from pesph.cooling.coupling import CoolingHook
 from pesph.cooling.validation import cooling_box, reference_u
 from pesph.driver import Simulation
+from pesph.errors import InputError
 from pesph.io import write_ic
 
 _engine = pytest.importorskip("pesph._engine")
@@ -77,7 +78,7 @@ def test_box_cools_like_the_independent_integration(formulation, kernel):
 
 
 def test_metals_cool_faster():
-    kw = dict(formulation="density-entropy", kernel="cubic", t_end=0.01)
+    kw = {"formulation": "density-entropy", "kernel": "cubic", "t_end": 0.01}
     t0, u0 = run_box(cooling={"uvb": "none", "metals": "none"}, **kw)[:2]
     t1, u1 = run_box(cooling={"uvb": "none", "metals": "cie"}, Z=0.02, **kw)[:2]
     assert t0[-1] == t1[-1]
@@ -181,3 +182,25 @@ def test_per_particle_metallicity_by_id():
     np.testing.assert_array_equal(hook.metallicity_of([10, 20, 30, 10]), [0.2, 0.3, 0.1, 0.2])
     with pytest.raises(ValueError, match="missing"):
         hook.metallicity_of([11])
+
+
+def test_ic_metallicity_replaces_the_constant(tmp_path):
+    import h5py
+
+    cool = {"enabled": True, "uvb": "none", "metals": "cie"}
+    const = Simulation(_box_config(tmp_path, dict(cool, metallicity=0.02), name="a.hdf5"),
+                       tmp_path / "const", progress_stream=io.StringIO())
+    const.run(max_steps=8)
+    cfg = _box_config(tmp_path, dict(cool, metallicity=0.0), name="b.hdf5")
+    with h5py.File(tmp_path / "b.hdf5", "a") as f:
+        n = len(f["PartType0/InternalEnergy"])
+        f["PartType0/Metallicity"] = np.full(n, 0.02)
+    per = Simulation(cfg, tmp_path / "per", progress_stream=io.StringIO())
+    per.run(max_steps=8)
+    np.testing.assert_array_equal(per.cooling.metallicity_of(per.engine.ids), 0.02)
+    assert per.cooling.radiated_now(per.engine) == const.cooling.radiated_now(const.engine)
+    assert np.array_equal(per.engine.entropy, const.engine.entropy)
+    with h5py.File(tmp_path / "b.hdf5", "a") as f:
+        f["PartType0/Metallicity"][0] = 1.5
+    with pytest.raises(InputError, match="Metallicity has values outside"):
+        Simulation(cfg, tmp_path / "bad", progress_stream=io.StringIO()).run(max_steps=1)

@@ -232,6 +232,14 @@ class Simulation:
             raise InputError(f"{ic.file}: the engine rejected the initial conditions: "
                              f"{exc}") from None
         if self.cooling is not None:
+            from pesph.cooling.coupling import IC_METALLICITY, CoolingHook, read_ic_metallicity
+
+            Z = read_ic_metallicity(ic.file, len(data["u"]))
+            if Z is not None:
+                log.info("cooling: per-particle metallicities from %s:%s (replacing "
+                         "Cooling.metallicity)", ic.file, IC_METALLICITY)
+                self.cooling = CoolingHook.from_config(cfg, model=self.cooling.model,
+                                                       metallicity=Z, ids=data["ids"])
             self.cooling.start(engine)
         return engine
 

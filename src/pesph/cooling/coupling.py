@@ -42,6 +42,48 @@ import numpy as np
 
 from .model import CoolingModel
 
+#: IC dataset holding per-particle total metal mass fractions (GADGET/SWIFT name)
+IC_METALLICITY = "PartType0/Metallicity"
+
+
+def read_ic_metallicity(path, n: int) -> np.ndarray | None:
+    """Per-particle metal mass fractions from an IC file, or None if it has none.
+
+    Parameters
+    ----------
+    path : path-like
+        HDF5 IC file (GADGET/SWIFT layout).
+    n : int
+        Number of gas particles (the dataset must have this length).
+
+    Returns
+    -------
+    ndarray or None
+        ``PartType0/Metallicity`` (1-D, total metal mass fraction Z in [0, 1)) in file order,
+        i.e. matching ``PartType0/ParticleIDs``.
+
+    Raises
+    ------
+    pesph.errors.InputError
+        If the dataset is not 1-D of length n or holds values outside [0, 1).
+    """
+    import h5py
+
+    from pesph.errors import InputError
+
+    with h5py.File(path, "r") as f:
+        if IC_METALLICITY not in f:
+            return None
+        data = np.asarray(f[IC_METALLICITY][()])
+    if data.ndim != 1 or len(data) != n or not np.issubdtype(data.dtype, np.number):
+        raise InputError(f"{path}: {IC_METALLICITY} has shape {data.shape} ({data.dtype}), "
+                         f"expected ({n},) total metal mass fractions")
+    data = data.astype(float)
+    if not np.all((data >= 0) & (data < 1)):
+        raise InputError(f"{path}: {IC_METALLICITY} has values outside [0, 1) (it must be the "
+                         "metal mass fraction Z, not Z/Z_sun)")
+    return data
+
 
 class CoolingHook:
     """Subgrid hook applying radiative cooling and photoheating to the active particles.
@@ -143,6 +185,7 @@ class CoolingHook:
 
     # ------------------------------------------------------------------ per-particle state
     _STATE = ("ids", "A_mid", "C", "D", "t_mid", "E_mid")
+    _STATE_Z = ("Z_ids", "Z")
 
     def start(self, engine) -> None:
         """Record the initial state (call once, after the engine is built, before stepping).
@@ -172,6 +215,8 @@ class CoolingHook:
         """Arrays and scalars needed to continue bit for bit from a restart file."""
         st = {k: getattr(self, "_" + k) for k in self._STATE}
         st.update(radiated=np.float64(self.radiated), calls=np.int64(self.calls))
+        if self._Z_ids is not None:
+            st.update(Z_ids=self._Z_ids, Z=self._Z)
         return st
 
     def set_state(self, state: dict) -> None:
@@ -180,6 +225,9 @@ class CoolingHook:
             setattr(self, "_" + k, np.array(state[k], dtype=np.uint64 if k == "ids" else float))
         self.radiated = float(state["radiated"])
         self.calls = int(state["calls"])
+        if "Z_ids" in state:
+            self._Z_ids = np.asarray(state["Z_ids"], dtype=np.uint64)
+            self._Z = np.asarray(state["Z"], dtype=float)
         self._last = None
 
     # ------------------------------------------------------------------ the hook
