@@ -204,3 +204,23 @@ def test_ic_metallicity_replaces_the_constant(tmp_path):
         f["PartType0/Metallicity"][0] = 1.5
     with pytest.raises(InputError, match="Metallicity has values outside"):
         Simulation(cfg, tmp_path / "bad", progress_stream=io.StringIO()).run(max_steps=1)
+
+
+def test_bookkeeping_with_several_time_bins(tmp_path):
+    """A temperature wave (T = 1e6 K (1 + 0.6 sin 2 pi x/L)): flows, several time-bins, 90 %
+    of the energy radiated. DESPH closes the bookkeeping to its adiabatic energy error
+    (measured 8e-4 with cooling, 7e-4 without)."""
+    cfg = _box_config(tmp_path, {"enabled": True, "uvb": "hm12"}, name="wave.hdf5")
+    pos = lattice(8, L)
+    u = float(u_from_T(T0, 0.59)) / EU * (1 + 0.6 * np.sin(2 * np.pi * pos[:, 0] / L))
+    rho = _rho_code(CoolingModel(CoolingConfig()))
+    write_ic(tmp_path / "wave.hdf5", pos, np.zeros_like(pos), rho * L**3 / len(pos), u,
+             box_size=L, overwrite=True)
+    sim = Simulation(cfg, tmp_path / "out", progress_stream=io.StringIO())
+    sim.run()
+    s = _stats(tmp_path / "out")
+    with open(tmp_path / "out" / "timings.csv") as f:
+        n_active = [int(r["n_active"]) for r in csv.DictReader(f)]
+    assert min(n_active) < len(pos)                  # not all particles on one step
+    assert s["radiated"][-1] > 0.8 * s["total"][0]
+    assert np.abs(s["rel_energy_error"]).max() < 3e-3
