@@ -85,7 +85,7 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
   const std::size_t nn = nl.j.size();
   for (std::size_t k = 0; k < nn; ++k) {
     const double r2 = nl.r2[k];
-    if (r2 >= H2) continue;
+    if (r2 >= H2) continue;  // the list reaches 1.15 H: skipping is cheaper than zero terms
     const double dx = nl.dx[3 * k], dy = nl.dx[3 * k + 1], dz = nl.dx[3 * k + 2];
     const std::uint32_t j = nl.j[k];
     const double r = std::sqrt(r2), q = r * hinv;

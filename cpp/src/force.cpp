@@ -70,45 +70,38 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
           const double Hj = p.h[j];
           if (j == i || (r2 >= Hi2 && r2 >= Hj * Hj)) continue;
           const double r = std::sqrt(r2), rinv = 1.0 / r;
-          double w, dw, Fi = 0.0, Fj = 0.0;  // F = (dW/dr) / r
-          if (r < Hi) {
-            K::eval(r * hinv_i, w, dw);
-            Fi = K::sigma * hinv4_i * dw * rinv;
-          }
-          if (r < Hj) {
-            const double hinv_j = p.h_inv[j];
-            K::eval(r * hinv_j, w, dw);
-            Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * dw * rinv;
-          }
+          // Branch-free: q clamped to 1 gives W' = 0 outside a support (kernels.hpp).
+          double w, dw;
+          K::eval(std::min(r * hinv_i, 1.0), w, dw);
+          const double Fi = K::sigma * hinv4_i * dw * rinv;  // (dW/dr)/r at H_i
+          const double hinv_j = p.h_inv[j];
+          K::eval(std::min(r * hinv_j, 1.0), w, dw);
+          const double Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * dw * rinv;
           const double x_j = p.xvol[j];
           // grad-h factors, clamping the volume-weight ratio (large entropy contrasts in PESPH).
           // Both are written with the same operands in the i-j and j-i evaluations (exact mirror).
           const double f_ij = 1.0 - q_over_x_i * std::min(x_i * p.inv_x[j], dcl);
           const double f_ji = 1.0 - p.q_over_x[j] * std::min(x_j * inv_x_i, dcl);
           const double pres = x_i * x_j * (Poy2_i * f_ij * Fi + p.P_over_y2[j] * f_ji * Fj) * minv_i;
-          double fac = pres;
           const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
           const double vdotr = dvx * dx + dvy * dy + dvz * dz;
           const double wij = vdotr * rinv;
+          const double w_neg = std::min(wij, 0.0);  // approaching pairs only (viscosity)
           const double c_j = p.csound[j];
-          const double vsig = c_i + c_j - 3.0 * std::min(wij, 0.0);
+          const double vsig = c_i + c_j - 3.0 * w_neg;
           vsig_max = std::max(vsig_max, vsig);
           const double Fbar = 0.5 * (Fi + Fj);
-          const double rho_ij = 0.5 * (rho_i + p.rho[j]);
-          if (wij < 0.0) {
-            const double alpha_ij = 0.5 * (alpha_i + (constant_alpha ? prm.alpha : p.alpha[j]));
-            const double Pi_ij = -0.5 * alpha_ij * vsig * wij / rho_ij * 0.5 * (B_i + p.balsara[j]);
-            const double visc = p.mass[j] * Pi_ij * Fbar;
-            fac += visc;
-            du += 0.5 * visc * vdotr;
-          }
+          const double inv_rho_ij = 2.0 / (rho_i + p.rho[j]);
+          const double alpha_ij = 0.5 * (alpha_i + (constant_alpha ? prm.alpha : p.alpha[j]));
+          const double Pi_ij = -0.5 * alpha_ij * vsig * w_neg * inv_rho_ij * 0.5 * (B_i + p.balsara[j]);
+          const double visc = p.mass[j] * Pi_ij * Fbar;
+          const double fac = pres + visc;
+          du += 0.5 * visc * vdotr;
           if constexpr (Conduction) {
-            const double vsig_c = c_i + c_j - 3.0 * wij;
-            if (vsig_c > 0.0) {
-              const double P_j = p.pressure[j];
-              const double L_ij = std::abs(P_i - P_j) / (P_i + P_j);
-              du += p.mass[j] / rho_ij * alpha_c * vsig_c * L_ij * (u_i - p.u[j]) * Fbar * r;
-            }
+            const double vsig_c = std::max(c_i + c_j - 3.0 * wij, 0.0);
+            const double P_j = p.pressure[j];
+            const double L_ij = std::abs(P_i - P_j) / (P_i + P_j);
+            du += p.mass[j] * inv_rho_ij * alpha_c * vsig_c * L_ij * (u_i - p.u[j]) * Fbar * r;
           }
           ax -= fac * dx;
           ay -= fac * dy;

@@ -9,6 +9,7 @@
 // Each kernel is a struct of static inline functions so the hot loops are templates over it
 // and inline fully; `KernelType` selects one at run time (see dispatch in density.cpp/force.cpp).
 #pragma once
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <stdexcept>
@@ -28,40 +29,30 @@ inline KernelType kernel_from_name(const std::string& name) {
                               "' (valid: cubic, quintic, wendland-c2, wendland-c4)");
 }
 
+// The B-splines are written branch-free with truncated powers (x)_+ = max(x, 0): the pair loops
+// evaluate them at effectively random q, where branches on q would be mispredicted. All kernels
+// return w = dw = 0 at q = 1, so callers may clamp q to 1 instead of branching on r < H.
 struct Cubic {
   static constexpr double sigma = 8.0 / pi;
-  /// w(q) and dw/dq for 0 <= q < 1 (caller guarantees q < 1).
+  /// w(q) = 2 (1-q)^3 - 8 (1/2-q)_+^3 and dw/dq, for 0 <= q <= 1.
   static inline void eval(double q, double& w, double& dw) {
-    if (q < 0.5) {
-      w = 1.0 + q * q * (6.0 * q - 6.0);
-      dw = q * (18.0 * q - 12.0);
-    } else {
-      const double t = 1.0 - q;
-      w = 2.0 * t * t * t;
-      dw = -6.0 * t * t;
-    }
+    const double t1 = 1.0 - q, t2 = std::max(0.5 - q, 0.0);
+    const double t1_2 = t1 * t1, t2_2 = t2 * t2;
+    w = 2.0 * t1_2 * t1 - 8.0 * t2_2 * t2;
+    dw = -6.0 * t1_2 + 24.0 * t2_2;
   }
 };
 
 struct Quintic {
   static constexpr double sigma = 2187.0 / (40.0 * pi);
+  /// w(q) = (1-q)^5 - 6 (2/3-q)_+^5 + 15 (1/3-q)_+^5 and dw/dq, for 0 <= q <= 1.
   static inline void eval(double q, double& w, double& dw) {
-    const double t1 = 1.0 - q;
+    const double t1 = 1.0 - q, t2 = std::max(2.0 / 3.0 - q, 0.0), t3 = std::max(1.0 / 3.0 - q, 0.0);
     const double t1_2 = t1 * t1, t1_4 = t1_2 * t1_2;
-    w = t1_4 * t1;
-    dw = -5.0 * t1_4;
-    if (q < 2.0 / 3.0) {
-      const double t2 = 2.0 / 3.0 - q;
-      const double t2_2 = t2 * t2, t2_4 = t2_2 * t2_2;
-      w -= 6.0 * t2_4 * t2;
-      dw += 30.0 * t2_4;
-      if (q < 1.0 / 3.0) {
-        const double t3 = 1.0 / 3.0 - q;
-        const double t3_2 = t3 * t3, t3_4 = t3_2 * t3_2;
-        w += 15.0 * t3_4 * t3;
-        dw -= 75.0 * t3_4;
-      }
-    }
+    const double t2_2 = t2 * t2, t2_4 = t2_2 * t2_2;
+    const double t3_2 = t3 * t3, t3_4 = t3_2 * t3_2;
+    w = t1_4 * t1 - 6.0 * t2_4 * t2 + 15.0 * t3_4 * t3;
+    dw = -5.0 * t1_4 + 30.0 * t2_4 - 75.0 * t3_4;
   }
 };
 
