@@ -174,10 +174,14 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
         };
         Sums s;
         bool at_bound = false;
+        double H_summed = -1.0;  // the H at which `s` holds the full sums
         for (int it = 0; it < 100; ++it) {
           ++total_iter;
           if (H > R_cover) regather(1.25 * H);
-          sum_neighbours<K, false, false>(e, i, H, buf.nl, mS.data(), s);
+          // Full sums every time: in a running simulation the first guess (the drifted H) almost
+          // always converges, and then no second pass over the neighbours is needed.
+          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
+          H_summed = H;
           const double N = four_pi_3 * H * H * H * s.n;
           if (std::abs(N - Nd) <= tol) break;
           if (N < Nd) lo = H; else hi = H;
@@ -199,8 +203,10 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
           if (Hn == H) { at_bound = true; break; }
           H = Hn;
         }
-        if (H > R_cover) regather(1.25 * H);  // the loop ended on a step beyond the list
-        sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
+        if (H != H_summed) {  // the loop ended on a new H: sum once more there
+          if (H > R_cover) regather(1.25 * H);
+          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
+        }
         // --- store the results of particle i (only i's own entries are written: race-free) ---
         p.h[i] = H;
         p.rho[i] = s.rho;
