@@ -164,16 +164,26 @@ def test_restart_with_cooling_is_bit_for_bit(tmp_path):
         (tmp_path / "part" / "statistics.csv").read_text()
 
 
-def test_yaml_parameters_and_timestep_warning(tmp_path, caplog):
+def test_yaml_parameters_and_cooling_timestep_limits_the_steps(tmp_path):
     cfg = _box_config(tmp_path, {"enabled": True, "redshift": 3.0, "metallicity": 0.01,
                                  "metals": "cie", "cooling_timestep": 0.1})
     hook = CoolingHook.from_config(cfg)
     assert hook.redshift == 3.0 and hook.metallicity_of([1, 2]) == 0.01
     assert hook.time_to_s == pytest.approx(3.0857e16, rel=1e-4)
     assert hook.density_to_cgs == pytest.approx(6.77e-22, rel=1e-3)
-    with caplog.at_level(logging.WARNING, logger="pesph"):
-        Simulation(cfg, tmp_path / "out", progress_stream=io.StringIO()).run(max_steps=1)
-    assert "cooling_timestep" in caplog.text and "no time-step hook" in caplog.text
+    limited = Simulation(cfg, tmp_path / "lim", progress_stream=io.StringIO())
+    limited.run(max_steps=3)
+    free_cfg = _box_config(tmp_path, {"enabled": True, "redshift": 3.0, "metallicity": 0.01,
+                                      "metals": "cie"}, name="free.hdf5")
+    free = Simulation(free_cfg, tmp_path / "free", progress_stream=io.StringIO())
+    free.run(max_steps=3)
+    # The criterion caps each new step at 0.1 t_cool: shorter steps than the hydro criteria give.
+    dt = np.exp2(np.asarray(limited.engine.timebin, float)) * limited.engine.dt_tick
+    u = np.asarray(limited.engine.u) * 1e10
+    rho = np.asarray(limited.engine.density) * hook.density_to_cgs
+    t_cool = hook.model.cooling_time(u, rho, 3.0, 0.01) / hook.time_to_s
+    assert np.all(dt <= 0.1 * t_cool * 1.05)
+    assert np.max(limited.engine.timebin) < np.min(free.engine.timebin)
 
 
 def test_per_particle_metallicity_by_id():

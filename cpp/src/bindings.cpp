@@ -118,6 +118,9 @@ NB_MODULE(_engine, m) {
       .def("add_entropy_rate",
            [](Engine& e, std::vector<std::uint32_t> idx, std::vector<double> r) { e.add_entropy_rate(idx, r); },
            "indices"_a, "dAdt"_a)
+      .def("limit_timestep",
+           [](Engine& e, std::vector<std::uint32_t> idx, std::vector<double> dt) { e.limit_timestep(idx, dt); },
+           "indices"_a, "dt"_a, "Inside a step hook: cap the next step of active particles (code time).")
       .def("run_until",
            [](Engine& e, double t_stop, long long max_steps) {
              long long done = 0;

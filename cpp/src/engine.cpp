@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <omp.h>
 
@@ -68,6 +69,7 @@ Engine::Engine(const EngineParams& params, const std::vector<double>& pos, const
     p.h[i] = h[i];
     p.alpha[i] = prm.viscosity_e == Viscosity::constant ? prm.alpha : prm.alpha_min;
     p.balsara[i] = 1.0;
+    p.dt_limit[i] = std::numeric_limits<double>::infinity();
     p.active[i] = 1;
     p.entropy[i] = p.entropy_pred[i] = 1.0;  // placeholder until densities are known
   }
@@ -292,6 +294,18 @@ void Engine::add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::
       throw std::invalid_argument("add_entropy_rate: particle " + std::to_string(j) + " is not active");
     if (!std::isfinite(dAdt[k])) throw std::invalid_argument("add_entropy_rate: non-finite rate");
     p.dAdt[j] += dAdt[k];
+  }
+}
+
+void Engine::limit_timestep(const std::vector<std::uint32_t>& idx, const std::vector<double>& dt) {
+  if (!in_step_) throw std::logic_error("limit_timestep: only valid inside a step hook");
+  if (idx.size() != dt.size()) throw std::invalid_argument("limit_timestep: lengths differ");
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const auto j = idx[k];
+    if (j >= p.n || !p.active[j])
+      throw std::invalid_argument("limit_timestep: particle " + std::to_string(j) + " is not active");
+    if (!(dt[k] > 0.0)) throw std::invalid_argument("limit_timestep: time-step limits must be > 0");
+    p.dt_limit[j] = std::min(p.dt_limit[j], dt[k]);
   }
 }
 

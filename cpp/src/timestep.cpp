@@ -2,6 +2,7 @@
 // Dalla Vecchia (2012) time-step limiter with wake-up of neighbours (seed §2.5).
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <omp.h>
 
 #include "pesph/engine.hpp"
@@ -107,7 +108,7 @@ timebin_t Engine::criteria_bin(std::size_t i) const {
   double dt = 2.0 * prm.courant * p.h[i] / p.v_sig[i];
   const double a2 = p.acc[3 * i] * p.acc[3 * i] + p.acc[3 * i + 1] * p.acc[3 * i + 1] + p.acc[3 * i + 2] * p.acc[3 * i + 2];
   if (a2 > 0.0) dt = std::min(dt, std::sqrt(2.0 * prm.eta_acc * p.h[i] / std::sqrt(a2)));
-  dt = std::min(dt, prm.dt_max);
+  dt = std::min({dt, prm.dt_max, p.dt_limit[i]});
   dt = std::max(dt, prm.dt_min);
   return timebin_t(std::clamp<int>(bin_for_ticks(dt / dt_tick()), 0, max_bin));
 }
@@ -150,6 +151,7 @@ void Engine::assign_timesteps() {
     for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += 0.5 * dt_old * p.acc[3 * i + k];
     const double A_full = std::max(p.entropy[i] + 0.5 * dt_old * p.dAdt[i], 0.5 * p.entropy[i]);
     int b = criteria_bin(i);
+    p.dt_limit[i] = std::numeric_limits<double>::infinity();  // a hook's cap holds for one step
     b = std::min<int>(b, p.bin[i] + 1);  // grow by at most a factor 2 per step
     if (prm.limiter) b = std::min<int>(b, p.min_ngb_bin[i] + lim);
     b = align_bin(timebin_t(std::clamp(b, 0, max_bin)), ti_current);

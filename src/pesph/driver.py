@@ -252,9 +252,6 @@ class Simulation:
         from pesph.cooling.coupling import CoolingHook
 
         self.cooling = CoolingHook.from_config(self.config)
-        if cooling.cooling_timestep is not None:
-            log.warning("Cooling.cooling_timestep is set, but the engine has no time-step hook "
-                        "yet: the cooling time does not limit the steps of this run")
 
     def _engine_params(self, box):
         params = to_engine_params(self.config, box)

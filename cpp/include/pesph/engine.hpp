@@ -54,6 +54,9 @@ class Engine {
   /// Add to dA/dt of particles active in the current step (e.g. radiative cooling over the step
   /// that just ended, as an entropy rate); only valid between step_forces() and step_finish().
   void add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt);
+  /// Cap the next step of active particles (e.g. a fraction of the cooling time); only valid
+  /// between step_forces() and step_finish(); the cap applies to the step assigned now.
+  void limit_timestep(const std::vector<std::uint32_t>& idx, const std::vector<double>& dt);
   Conserved conserved() const;
   /// Bytes held by the particle arrays, the tree and the scratch buffers.
   std::size_t memory_bytes();

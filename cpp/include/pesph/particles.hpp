@@ -52,6 +52,7 @@ struct Particles {
   std::vector<double> q_over_x;      ///< gradh_q / xvol
   std::vector<double> inv_x;         ///< 1 / xvol
   std::vector<double> h_inv;         ///< 1 / H
+  std::vector<double> dt_limit;      ///< subgrid cap on the next step (inf unless a hook set it)
   // --- timeline ---
   std::vector<integertime_t> ti_begin;    ///< start of the particle's current step
   std::vector<integertime_t> ti_density;  ///< when rho/Y/h were last computed
@@ -76,6 +77,7 @@ struct Particles {
     f("rho_thermo", rho_thermo, 1); f("u", u, 1); f("csound", csound, 1);
     f("alpha", alpha, 1); f("balsara", balsara, 1); f("v_sig", v_sig, 1);
     f("q_over_x", q_over_x, 1); f("inv_x", inv_x, 1); f("h_inv", h_inv, 1);
+    f("dt_limit", dt_limit, 1);
     f("ti_begin", ti_begin, 1); f("ti_density", ti_density, 1);
     f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1);
     f("max_ngb_bin", max_ngb_bin, 1); f("active", active, 1);

@@ -272,6 +272,14 @@ class CoolingHook:
         rate_u = np.where(np.abs(r2) < np.abs(r1), r2, r1)    # du/dt, code units
         C_new = rate_u / e_per_A                              # dA/dt at fixed density
         engine.add_entropy_rate(active.astype(np.uint32), C_new)
+        if self.model.config.cooling_timestep is not None:
+            # Optional criterion: the next step <= cooling_timestep x t_cool (code time units).
+            dt_cool_s = self.model.cooling_timestep(u1 * self.u_to_cgs, rho_cgs, self.redshift, Z)
+            finite = np.isfinite(dt_cool_s) & (dt_cool_s > 0)
+            if np.any(finite):
+                s_per_code = to_s(1.0)
+                engine.limit_timestep(active[finite].astype(np.uint32),
+                                      dt_cool_s[finite] / s_per_code)
         self.last_radiated = float(np.sum(mass * (u_k - u1)))
         self._C_pending = (slot, C_new, mass * e_per_A, dt)
 
