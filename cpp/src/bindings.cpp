@@ -48,6 +48,18 @@ nb::object view(Engine& e, std::vector<T>& v, int dim) {
                   nb::rv_policy::reference);
 }
 
+/// sigma w(q) or sigma dw/dq of a kernel on an array of q (tests and Python users).
+nb::object kernel_values(const std::string& name, const std::vector<double>& q, bool derivative) {
+  const auto k = pesph::kernels::kernel_from_name(name);
+  std::vector<double> out(q.size());
+  for (std::size_t i = 0; i < q.size(); ++i) {
+    double w = 0, dw = 0, s = 0;
+    pesph::kernels::eval_runtime(k, q[i], w, dw, s);
+    out[i] = s * (derivative ? dw : w);
+  }
+  return copy_to_numpy(out.data(), out.size(), 1);
+}
+
 nb::dict step_info(const pesph::StepInfo& s) {
   nb::dict d;
   d["time"] = s.time;
@@ -229,29 +241,9 @@ NB_MODULE(_engine, m) {
       .def("memory_bytes", &Engine::memory_bytes,
            "Bytes held by particle arrays, tree and scratch (excludes transient per-step buffers).");
 
-  m.def("kernel_w",
-        [](const std::string& name, std::vector<double> q) {
-          const auto k = pesph::kernels::kernel_from_name(name);
-          std::vector<double> out(q.size());
-          for (std::size_t i = 0; i < q.size(); ++i) {
-            double w = 0, dw = 0, s = 0;
-            pesph::kernels::eval_runtime(k, q[i], w, dw, s);
-            out[i] = s * w;
-          }
-          return copy_to_numpy(out.data(), out.size(), 1);
-        },
+  m.def("kernel_w", [](const std::string& name, std::vector<double> q) { return kernel_values(name, q, false); },
         "name"_a, "q"_a, "sigma * w(q): W(r, H) = kernel_w(r/H) / H^3.");
-  m.def("kernel_dw",
-        [](const std::string& name, std::vector<double> q) {
-          const auto k = pesph::kernels::kernel_from_name(name);
-          std::vector<double> out(q.size());
-          for (std::size_t i = 0; i < q.size(); ++i) {
-            double w = 0, dw = 0, s = 0;
-            pesph::kernels::eval_runtime(k, q[i], w, dw, s);
-            out[i] = s * dw;
-          }
-          return copy_to_numpy(out.data(), out.size(), 1);
-        },
+  m.def("kernel_dw", [](const std::string& name, std::vector<double> q) { return kernel_values(name, q, true); },
         "name"_a, "q"_a, "sigma * dw/dq: dW/dr = kernel_dw(r/H) / H^4.");
   m.def("set_num_threads", [](int n) { omp_set_num_threads(n); }, "n"_a);
   m.def("get_max_threads", []() { return omp_get_max_threads(); });

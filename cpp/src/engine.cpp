@@ -285,27 +285,28 @@ StepInfo Engine::step() {
   return info;
 }
 
-void Engine::add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt) {
-  if (!in_step_) throw std::logic_error("add_entropy_rate: only valid inside a step hook");
-  if (idx.size() != dAdt.size()) throw std::invalid_argument("add_entropy_rate: lengths differ");
+void Engine::check_hook_call(const char* what, const std::vector<std::uint32_t>& idx,
+                             const std::vector<double>& values) const {
+  const std::string w(what);
+  if (!in_step_) throw std::logic_error(w + ": only valid inside a step hook");
+  if (idx.size() != values.size()) throw std::invalid_argument(w + ": indices and values differ in length");
   for (std::size_t k = 0; k < idx.size(); ++k) {
-    const auto j = idx[k];
-    if (j >= p.n || !p.active[j])
-      throw std::invalid_argument("add_entropy_rate: particle " + std::to_string(j) + " is not active");
-    if (!std::isfinite(dAdt[k])) throw std::invalid_argument("add_entropy_rate: non-finite rate");
-    p.dAdt[j] += dAdt[k];
+    if (idx[k] >= p.n || !p.active[idx[k]])
+      throw std::invalid_argument(w + ": particle " + std::to_string(idx[k]) + " is not active");
+    if (!std::isfinite(values[k])) throw std::invalid_argument(w + ": non-finite value");
   }
 }
 
+void Engine::add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt) {
+  check_hook_call("add_entropy_rate", idx, dAdt);
+  for (std::size_t k = 0; k < idx.size(); ++k) p.dAdt[idx[k]] += dAdt[k];
+}
+
 void Engine::limit_timestep(const std::vector<std::uint32_t>& idx, const std::vector<double>& dt) {
-  if (!in_step_) throw std::logic_error("limit_timestep: only valid inside a step hook");
-  if (idx.size() != dt.size()) throw std::invalid_argument("limit_timestep: lengths differ");
+  check_hook_call("limit_timestep", idx, dt);
   for (std::size_t k = 0; k < idx.size(); ++k) {
-    const auto j = idx[k];
-    if (j >= p.n || !p.active[j])
-      throw std::invalid_argument("limit_timestep: particle " + std::to_string(j) + " is not active");
     if (!(dt[k] > 0.0)) throw std::invalid_argument("limit_timestep: time-step limits must be > 0");
-    p.dt_limit[j] = std::min(p.dt_limit[j], dt[k]);
+    p.dt_limit[idx[k]] = std::min(p.dt_limit[idx[k]], dt[k]);
   }
 }
 

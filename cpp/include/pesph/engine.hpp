@@ -91,6 +91,8 @@ class Engine {
   std::vector<std::int32_t> active_leaves() const;
 
   bool in_step_ = false;     ///< between step_forces() and step_finish()
+  void check_hook_call(const char* what, const std::vector<std::uint32_t>& idx,
+                       const std::vector<double>& values) const;
   std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for the density loop
 };
 
