@@ -125,7 +125,6 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
       }
     }
   }
-  (void)e;
 }
 
 struct LocalBuffers {
@@ -273,8 +272,6 @@ std::size_t Engine::density(bool all) {
     case kernels::KernelType::wendland_c2: it = density_dispatch_cd10<kernels::WendlandC2>(*this, leaves_used, all, mS_); break;
     case kernels::KernelType::wendland_c4: it = density_dispatch_cd10<kernels::WendlandC4>(*this, leaves_used, all, mS_); break;
   }
-  const double t_now = time();
-  (void)t_now;
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     if (!(all || p.active[i])) continue;

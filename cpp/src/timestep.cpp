@@ -256,8 +256,6 @@ void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<doub
 }
 
 std::vector<int> Engine::max_neighbour_bin_difference() {
-  const int nthreads = omp_get_max_threads();
-  (void)nthreads;
   std::vector<int> out(p.n, 0);
   // Gather neighbours only (r < H_i): each i writes only out[i].
   for_each_pair(*this, [](std::uint32_t) { return true; },

@@ -142,7 +142,7 @@ void Tree::compute_bounds(const Particles& p, std::int32_t node) {
   for (int c = 0; c < nd.n_children; ++c) {
     compute_bounds(p, nd.child_first + c);
     const TreeNode& ch = nodes[nd.child_first + c];
-    TreeNode& me = nodes[node];  // re-take: no reallocation happens here, but keep it explicit
+    TreeNode& me = nodes[node];
     for (int k = 0; k < 3; ++k) {
       me.lo[k] = std::min(me.lo[k], ch.lo[k]);
       me.hi[k] = std::max(me.hi[k], ch.hi[k]);
