@@ -1,0 +1,48 @@
+// Tree gravity on the engine's octree (the short-range half of TreePM, or the whole force with
+// isolated boundaries). Multipoles to quadrupole order about each node's centre of mass, a
+// GADGET-style relative opening criterion (Barnes-Hut when no previous acceleration is known),
+// spline (Plummer-equivalent) softening, optional Gaussian long/short-range split (Springel 2005,
+// MNRAS 364, 1105, eq. 21) with the tree cut at r_cut. Frames: comoving positions in cosmological
+// runs (the engine applies the a-factors through its kick factors); units: the caller's.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "tree.hpp"
+
+namespace pesph {
+
+struct GravityParams {
+  double G = 43007.1;        ///< gravitational constant in internal units (kpc (km/s)^2 / 1e10 Msun)
+  double theta = 0.7;        ///< Barnes-Hut opening angle (used where no old acceleration is known)
+  double err_tol = 0.0025;   ///< relative criterion: open if G M l^2 / r^4 > err_tol |a_old|
+  double r_split = 0.0;      ///< TreePM split scale r_s (comoving length); 0 = no split (isolated)
+  double r_cut_factor = 4.5; ///< nodes/particles beyond r_cut_factor * r_split are ignored
+  bool periodic = false;     ///< minimum image (only meaningful with r_split > 0, r_cut < L/2)
+  std::array<double, 3> box{1, 1, 1};
+};
+
+/// Multipole moments of one tree node, about its centre of mass.
+struct NodeMoments {
+  double mass = 0.0;
+  double com[3] = {0, 0, 0};
+  double quad[6] = {0, 0, 0, 0, 0, 0};  ///< second moments sum m dx_a dx_b: xx, xy, xz, yy, yz, zz
+  double eps_max = 0.0;                 ///< largest softening of the node's particles
+  double size = 0.0;                    ///< side of the node's bounding cube (max extent)
+};
+
+/// Compute moments of every node bottom-up (children have larger indices than parents).
+/// pos: N x 3, mass: N, eps: N (Plummer-equivalent softening of each particle, same frame as pos).
+void compute_moments(const Tree& tree, const double* pos, const double* mass, const double* eps,
+                     std::vector<NodeMoments>& moments);
+
+/// Accelerations (and potentials) of the particles with active[i] != 0 (all if active == nullptr).
+/// acc_old: N x 3 previous accelerations for the relative criterion (nullptr = Barnes-Hut).
+/// Outputs acc (N x 3) and pot (N, may be nullptr) are written only for the particles computed.
+/// Returns the number of particle-node + particle-particle interactions (for benchmarks).
+std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
+                         const double* mass, const double* eps, const std::uint8_t* active,
+                         const double* acc_old, const GravityParams& gp, double* acc, double* pot);
+
+}  // namespace pesph
