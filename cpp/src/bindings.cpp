@@ -72,7 +72,7 @@ nb::dict step_info(const pesph::StepInfo& s) {
 }
 
 std::unique_ptr<Engine> make_engine(const EngineParams& prm, nb::handle pos, nb::handle vel, nb::handle mass,
-                                    nb::handle u, nb::handle h, nb::handle ids) {
+                                    nb::handle u, nb::handle h, nb::handle ids, nb::handle types) {
   auto m = from_array<double>(mass, std::size_t(-1), "mass");
   const std::size_t n = m.size();
   auto x = from_array<double>(pos, 3 * n, "pos");
@@ -80,8 +80,10 @@ std::unique_ptr<Engine> make_engine(const EngineParams& prm, nb::handle pos, nb:
   auto uu = from_array<double>(u, n, "u");
   auto hh = from_array<double>(h, n, "h");
   auto id = from_array<std::uint64_t>(ids, n, "ids");
+  std::vector<std::uint8_t> ty;
+  if (!types.is_none()) ty = from_array<std::uint8_t>(types, n, "types");
   nb::gil_scoped_release release;
-  return std::make_unique<Engine>(prm, x, v, m, uu, hh, id);
+  return std::make_unique<Engine>(prm, x, v, m, uu, hh, id, ty);
 }
 
 }  // namespace
@@ -99,16 +101,21 @@ NB_MODULE(_engine, m) {
       PARAM(conduction) PARAM(alpha_cond) PARAM(courant) PARAM(eta_acc) PARAM(dt_max) PARAM(dt_min)
       PARAM(limiter) PARAM(limiter_bins) PARAM(time_begin) PARAM(time_end) PARAM(periodic)
       PARAM(box_size) PARAM(leaf_size) PARAM(density_contrast_limit)
+      PARAM(gravity) PARAM(G) PARAM(softening) PARAM(softening_max_physical) PARAM(grav_theta)
+      PARAM(grav_err_tol) PARAM(long_range) PARAM(r_split) PARAM(r_cut_factor)
+      PARAM(comoving) PARAM(omega_m) PARAM(omega_lambda) PARAM(omega_r) PARAM(hubble0)
       .def("validate", [](EngineParams p) { p.resolve(); }, "Check values; raises ValueError.");
 
   nb::class_<Engine>(m, "Engine")
       .def("__init__",
            [](Engine* self, const EngineParams& prm, nb::handle pos, nb::handle vel, nb::handle mass,
-              nb::handle u, nb::handle h, nb::handle ids) {
-             auto e = make_engine(prm, pos, vel, mass, u, h, ids);
+              nb::handle u, nb::handle h, nb::handle ids, nb::handle types) {
+             auto e = make_engine(prm, pos, vel, mass, u, h, ids, types);
              new (self) Engine(std::move(*e));
            },
-           "params"_a, "pos"_a, "vel"_a, "mass"_a, "u"_a, "h"_a, "ids"_a)
+           "params"_a, "pos"_a, "vel"_a, "mass"_a, "u"_a, "h"_a, "ids"_a, "types"_a = nb::none(),
+           "u is the physical specific internal energy (ignored for types != 0); in comoving runs "
+           "vel is w = a^2 dx/dt and positions are comoving.")
       .def("step",
            [](Engine& e, nb::object hook) {
              pesph::StepInfo s;
@@ -149,7 +156,37 @@ NB_MODULE(_engine, m) {
            "t"_a, "max_steps"_a = -1,
            "Step until time >= t (on the timeline); returns the number of steps. Ctrl-C raises "
            "KeyboardInterrupt between steps, leaving a consistent state.")
-      .def_prop_ro("time", &Engine::time)
+      .def_prop_ro("time", &Engine::time, "t, or the scale factor a in comoving runs")
+      .def_prop_ro("scale_factor", &Engine::scale_factor)
+      .def_prop_ro("hubble", &Engine::hubble, "H(a) in internal units (0 outside cosmology)")
+      .def("factor",
+           [](const Engine& e, const std::string& kind, double ti0, double ti1) {
+             static const char* names[] = {"time", "grav", "drift", "hydro", "entropy"};
+             for (int k = 0; k < pesph::n_factors; ++k)
+               if (kind == names[k]) return e.factor(k, ti0, ti1);
+             throw std::invalid_argument("unknown factor '" + kind + "' (time, grav, drift, hydro, entropy)");
+           },
+           "kind"_a, "ti0"_a, "ti1"_a,
+           "Integral between two ticks: time = int dt, grav = int dt/a, drift = int dt/a^2, hydro = "
+           "int a^-3(gamma-1) dt, entropy = int a^-(3(gamma-1)/2+1) dt (the interval outside cosmology).")
+      .def_prop_ro("long_range_due", &Engine::long_range_due)
+      .def("set_long_range_acc",
+           [](Engine& e, nb::handle acc) {
+             auto a = from_array<double>(acc, 3 * e.p.n, "acc");
+             e.set_long_range_acc(a);
+           },
+           "acc"_a, "Long-range (PM) comoving accelerations of all particles, in engine order.")
+      .def_prop_ro("pm_bin", &Engine::pm_bin)
+      .def("potential_all",
+           [](Engine& e) {
+             std::vector<double> v;
+             {
+               nb::gil_scoped_release r;
+               v = e.potential_all();
+             }
+             return copy_to_numpy(v.data(), v.size(), 1);
+           },
+           "Tree potential of every particle at the current positions (diagnostic; no state change).")
       .def_prop_ro("step_count", [](const Engine& e) { return e.step_count; })
       .def_prop_ro("ti_current", [](const Engine& e) { return e.ti_current; })
       .def_prop_ro("n", [](const Engine& e) { return e.p.n; })
@@ -160,7 +197,20 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("acc", [](Engine& e) { return view(e, e.p.acc, 3); }, nb::keep_alive<0, 1>())
       .def_prop_ro("mass", [](Engine& e) { return view(e, e.p.mass, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("ids", [](Engine& e) { return view(e, e.p.ids, 1); }, nb::keep_alive<0, 1>())
-      .def_prop_ro("u", [](Engine& e) { return view(e, e.p.u, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("type", [](Engine& e) { return view(e, e.p.type, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("grav_acc", [](Engine& e) { return view(e, e.p.gacc, 3); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("pm_acc", [](Engine& e) { return view(e, e.p.pm_acc, 3); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("potential", [](Engine& e) { return view(e, e.p.pot, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("u",
+                   [](Engine& e) {
+                     if (!e.prm.comoving) return view(e, e.p.u, 1);
+                     std::vector<double> u(e.p.u.begin(), e.p.u.end());
+                     for (double& x : u) x *= e.hfac_;
+                     return copy_to_numpy(u.data(), u.size(), 1);
+                   },
+                   nb::keep_alive<0, 1>(),
+                   "Physical specific internal energy (a copy in comoving runs, where the engine holds "
+                   "u_c = u a^3(gamma-1)).")
       .def_prop_ro("entropy", [](Engine& e) { return view(e, e.p.entropy_pred, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("dAdt", [](Engine& e) { return view(e, e.p.dAdt, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("density", [](Engine& e) { return view(e, e.p.rho, 1); }, nb::keep_alive<0, 1>())
@@ -204,6 +254,8 @@ NB_MODULE(_engine, m) {
              });
              d["ti_current"] = e.ti_current;
              d["step_count"] = e.step_count;
+             d["ti_pm_begin"] = e.ti_pm_begin;
+             d["pm_initialised"] = e.pm_initialised;
              d["n"] = e.p.n;
              return d;
            },
@@ -221,9 +273,12 @@ NB_MODULE(_engine, m) {
                     });
                     e->ti_current = nb::cast<pesph::integertime_t>(state["ti_current"]);
                     e->step_count = nb::cast<long long>(state["step_count"]);
+                    if (state.contains("ti_pm_begin")) e->ti_pm_begin = nb::cast<pesph::integertime_t>(state["ti_pm_begin"]);
+                    if (state.contains("pm_initialised")) e->pm_initialised = nb::cast<bool>(state["pm_initialised"]);
                     // The tree is rebuilt at the start of every step; rebuild it now too so that
                     // diagnostics that walk it work before the first step.
                     e->tree.build(e->p, e->prm);
+                    e->set_epoch(e->ti_current);
                     return e;
                   })
       .def("wake",

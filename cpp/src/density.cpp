@@ -1,7 +1,7 @@
 // Density loop: smoothing-length iteration to the neighbour-number constraint and the kernel sums
 // of every formulation in one pass over the neighbours.
 //
-// Per active particle i with support H (frame: comoving = physical here; units of the run):
+// Per active gas particle i with support H (comoving frame in cosmological runs; units of the run):
 //   rho_i = sum_j m_j W_ij(H)                       kernel mass density (Springel & Hernquist 2002)
 //   n_i   = sum_j W_ij(H)                           number density; constraint (seed eq. 3):
 //           N_eff = (4 pi / 3) H^3 n_i = n_ngb
@@ -112,8 +112,8 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
           const double mW = mj * W;
           const double xj[3] = {-dx, -dy, -dz};  // x_j - x_i
           const double vj[3] = {-dvx, -dvy, -dvz};
-          const double aj[3] = {p.acc[3 * j] - p.acc[3 * i], p.acc[3 * j + 1] - p.acc[3 * i + 1],
-                                p.acc[3 * j + 2] - p.acc[3 * i + 2]};
+          const double* ac = e.dpdt_.data();  // dw/dt, hydro + gravity (engine.cpp update_dpdt)
+          const double aj[3] = {ac[3 * j] - ac[3 * i], ac[3 * j + 1] - ac[3 * i + 1], ac[3 * j + 2] - ac[3 * i + 2]};
           for (int a = 0; a < 3; ++a)
             for (int b = 0; b < 3; ++b) {
               s.T[3 * a + b] += mW * xj[a] * xj[b];
@@ -153,13 +153,13 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
       const TreeNode& leaf = e.tree.nodes[leaves[l]];
       double Hmax = 0.0;
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
-        if (all || p.active[i]) Hmax = std::max(Hmax, p.h[i]);
+        if ((all || p.active[i]) && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
       // Margin so that most h iterations stay inside the one candidate list of the leaf.
       double Rc = 1.15 * Hmax;
       e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs, &buf.ranges);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
-        if (!(all || p.active[i])) continue;
+        if (!(all || p.active[i]) || !p.is_gas(i)) continue;
         double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
         // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
@@ -211,8 +211,11 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
         p.rho[i] = s.rho;
         p.Y[i] = s.Y;
         p.n_eff[i] = four_pi_3 * H * H * H * s.n;
-        p.div_v[i] = -s.div / s.rho;
-        p.curl_v[i] = std::sqrt(s.curl[0] * s.curl[0] + s.curl[1] * s.curl[1] + s.curl[2] * s.curl[2]) / s.rho;
+        // Physical divergence and curl (seed §2.3): v = w/a + H a x, grad_r = grad_x / a, so
+        // div v = div_x w / a^2 + 3H and |curl v| = |curl_x w| / a^2 (a = 1, H = 0 outside cosmology).
+        const double ia2 = 1.0 / (e.a_ * e.a_), Hub = e.hubble_;
+        p.div_v[i] = -s.div / s.rho * ia2 + 3.0 * Hub;
+        p.curl_v[i] = std::sqrt(s.curl[0] * s.curl[0] + s.curl[1] * s.curl[1] + s.curl[2] * s.curl[2]) / s.rho * ia2;
         // Hopkins 2013 eq. 5 with the number constraint (x~ = 1, y~ = n):
         // q_i = (H/3n) dy/dH / [1 + (H/3n) dn/dH], y = rho (DESPH) or Y (PESPH); f_ij = 1 - q_i/x_j.
         const double denom = 1.0 + H / (3.0 * s.n) * s.dn;
@@ -234,9 +237,12 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
                 const double Sab = 0.5 * (V[3 * a + b] + V[3 * b + a]) - (a == b ? divV / 3.0 : 0.0);
                 S2 += Sab * Sab;
               }
-            p.div_v[i] = divV;  // CD10's linearly exact estimator replaces the SPH one
-            p.ddivv_dt[i] = (G[0] + G[4] + G[8]) - trVV;
-            p.shear2[i] = S2;
+            // CD10's linearly exact estimator replaces the SPH one. In physical terms (V_phys =
+            // V/a^2 + H I, dv/dt = (dw/dt)/a - H w/a + (a''/a) a x):
+            // d(div v)/dt = 3 dH/dt + [tr(grad_x dw/dt) - 3 H div_x w]/a^2 - tr(V V)/a^4.
+            p.div_v[i] = divV * ia2 + 3.0 * Hub;
+            p.ddivv_dt[i] = 3.0 * e.hubble_dot_ + ((G[0] + G[4] + G[8]) - 3.0 * Hub * divV) * ia2 - trVV * ia2 * ia2;
+            p.shear2[i] = S2 * ia2 * ia2;
           } else {
             p.ddivv_dt[i] = 0.0;
             p.shear2[i] = 0.0;
@@ -259,6 +265,8 @@ std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& le
 }  // namespace
 
 std::size_t Engine::density(bool all) {
+  // dw/dt in the current particle order (the tree rebuild permutes particles; dpdt_ is scratch).
+  if (prm.viscosity_e == Viscosity::cd10) update_dpdt();
   // m_j A_j^(1/gamma) of every particle at the current time (PESPH weights; cheap O(N)).
   mS_.resize(p.n);
   const double ginv = 1.0 / prm.gamma;
@@ -274,7 +282,7 @@ std::size_t Engine::density(bool all) {
   }
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
-    if (!(all || p.active[i])) continue;
+    if (!(all || p.active[i]) || !p.is_gas(i)) continue;
     p.h_base[i] = p.h[i];
     p.rho_base[i] = p.rho[i];
     p.Y_base[i] = p.Y[i];

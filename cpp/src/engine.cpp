@@ -29,24 +29,159 @@ class Timer {
 
 Engine::Engine(const EngineParams& params) : prm(params) {
   prm.resolve();
-  for (const char* k : {"tree", "density", "force", "kick_drift", "timestep"}) timers[k] = 0.0;
+  for (const char* k : {"tree", "density", "force", "gravity", "kick_drift", "timestep"}) timers[k] = 0.0;
+  if (prm.comoving) {
+    bg_.comoving = true;
+    bg_.H0 = prm.hubble0;
+    bg_.omega_m = prm.omega_m;
+    bg_.omega_lambda = prm.omega_lambda;
+    bg_.omega_r = prm.omega_r;
+    bg_.omega_k = 1.0 - prm.omega_m - prm.omega_lambda - prm.omega_r;
+    tau_begin_ = std::log(prm.time_begin);
+    tau_end_ = std::log(prm.time_end);
+    table_.build(bg_, prm.gamma, tau_begin_, tau_end_);
+  } else {
+    tau_begin_ = prm.time_begin;
+    tau_end_ = prm.time_end;
+  }
+  set_epoch(0);
+}
+
+void Engine::set_epoch(integertime_t ti) {
+  const double g = prm.gamma;
+  if (!prm.comoving) {
+    a_ = 1.0; hubble_ = 0.0; hubble_dot_ = 0.0; cfac_ = 1.0; hfac_ = 1.0; visc_v_ = 1.0; visc_h_ = 0.0;
+    return;
+  }
+  a_ = std::exp(tau_of(double(ti)));
+  hubble_ = bg_.hubble(a_);
+  hubble_dot_ = bg_.hubble_dot(a_);
+  cfac_ = std::pow(a_, -1.5 * (g - 1.0));
+  hfac_ = cfac_ * cfac_;
+  // Physical relative velocity along the separation, in units of the comoving sound speed
+  // (physical c = cfac c_c): (w_ij.x/r)/a + H a r, times 1/cfac (see cosmology.hpp, force.cpp).
+  visc_v_ = 1.0 / (a_ * cfac_);
+  visc_h_ = hubble_ * a_ / cfac_;
+}
+
+GravityParams Engine::gravity_params() const {
+  GravityParams gp;
+  gp.G = prm.G;
+  gp.theta = prm.grav_theta;
+  gp.err_tol = prm.grav_err_tol;
+  gp.r_split = prm.long_range ? prm.r_split : 0.0;
+  gp.r_cut_factor = prm.r_cut_factor;
+  gp.periodic = prm.periodic;
+  gp.box = prm.box_size;
+  return gp;
+}
+
+void Engine::gravity_forces(bool all, bool barnes_hut) {
+  if (!prm.gravity) return;
+  Timer t(timers, "gravity");
+  eps_.resize(p.n);
+  for (std::size_t i = 0; i < p.n; ++i) {
+    const int ty = std::min<int>(p.type[i], 5);
+    eps_[i] = std::min(prm.softening[ty], prm.softening_max_physical[ty] / a_);
+  }
+  compute_moments(tree, p.pos.data(), p.mass.data(), eps_.data(), moments_);
+  std::vector<double> old;
+  if (!barnes_hut) {
+    old.resize(3 * p.n);
+    for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] = p.gacc[k] + p.pm_acc[k];
+  }
+  std::vector<std::uint8_t> on;
+  if (all) on.assign(p.n, 1);
+  tree_gravity(tree, moments_, p.pos.data(), p.mass.data(), eps_.data(), all ? on.data() : p.active.data(),
+               barnes_hut ? nullptr : old.data(), gravity_params(), p.gacc.data(), p.pot.data());
+}
+
+std::vector<double> Engine::potential_all() {
+  std::vector<double> pot(p.n, 0.0);
+  if (!prm.gravity) return pot;
+  std::vector<double> acc(3 * p.n, 0.0), old(3 * p.n);
+  for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] = p.gacc[k] + p.pm_acc[k];
+  eps_.resize(p.n);
+  for (std::size_t i = 0; i < p.n; ++i) {
+    const int ty = std::min<int>(p.type[i], 5);
+    eps_[i] = std::min(prm.softening[ty], prm.softening_max_physical[ty] / a_);
+  }
+  compute_moments(tree, p.pos.data(), p.mass.data(), eps_.data(), moments_);
+  tree_gravity(tree, moments_, p.pos.data(), p.mass.data(), eps_.data(), nullptr, old.data(),
+               gravity_params(), acc.data(), pot.data());
+  return pot;
+}
+
+void Engine::update_dpdt() {
+  // dw/dt = a^-3(gamma-1) f_hydro + (g_tree + g_PM) / a (cosmology.hpp); = the sum otherwise.
+  dpdt_.resize(3 * p.n);
+  const double gf = prm.comoving ? 1.0 / a_ : 1.0, hf = hfac_;
+#pragma omp parallel for schedule(static)
+  for (std::size_t k = 0; k < 3 * p.n; ++k) dpdt_[k] = hf * p.acc[k] + gf * (p.gacc[k] + p.pm_acc[k]);
+}
+
+void Engine::kick(std::size_t i, double ti0, double ti1) {
+  const double kh = factor(f_hydro, ti0, ti1), kg = factor(f_grav, ti0, ti1);
+  for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += kh * p.acc[3 * i + k] + kg * p.gacc[3 * i + k];
+}
+
+int Engine::pm_bin() const {
+  const double ticks = prm.dt_max / dt_tick();
+  return std::clamp<int>(bin_for_ticks(ticks), 0, max_bin);
+}
+
+bool Engine::long_range_due() const {
+  if (!prm.long_range) return false;
+  if (!pm_initialised) return !in_step_ && step_count == 0;
+  return in_step_ && (ti_current % bin_ticks(timebin_t(pm_bin()))) == 0;
+}
+
+void Engine::set_long_range_acc(const std::vector<double>& acc) {
+  if (!prm.long_range) throw std::logic_error("set_long_range_acc: the engine was built without long_range");
+  if (acc.size() != 3 * p.n) throw std::invalid_argument("set_long_range_acc: need N x 3 accelerations");
+  for (double v : acc)
+    if (!std::isfinite(v)) throw std::invalid_argument("set_long_range_acc: non-finite acceleration");
+  if (!long_range_due()) throw std::logic_error("set_long_range_acc: no PM step is due now");
+  if (!pm_initialised) {
+    // Before the first step: the opening long-range half-kick of the first PM step.
+    std::copy(acc.begin(), acc.end(), p.pm_acc.begin());
+    ti_pm_begin = ti_current;
+    const double half = 0.5 * double(bin_ticks(timebin_t(pm_bin())));
+    const double kg = factor(f_grav, double(ti_current), double(ti_current) + half);
+    for (std::size_t k = 0; k < 3 * p.n; ++k) p.vel[k] += kg * acc[k];
+    pm_initialised = true;
+    return;
+  }
+  pm_new_ = acc;
+  pm_pending_ = true;
 }
 
 Engine::Engine(const EngineParams& params, const std::vector<double>& pos, const std::vector<double>& vel,
                const std::vector<double>& mass, const std::vector<double>& u, const std::vector<double>& h,
-               const std::vector<std::uint64_t>& ids)
+               const std::vector<std::uint64_t>& ids, const std::vector<std::uint8_t>& types)
     : Engine(params) {
   const std::size_t n = mass.size();
-  if (n == 0) throw std::invalid_argument("no gas particles");
-  if (pos.size() != 3 * n || vel.size() != 3 * n || u.size() != n || h.size() != n || ids.size() != n)
+  if (pos.size() != 3 * n || vel.size() != 3 * n || u.size() != n || h.size() != n || ids.size() != n ||
+      !(types.empty() || types.size() == n))
     throw std::invalid_argument("particle arrays have inconsistent lengths");
+  std::size_t n_gas = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const int ty = types.empty() ? 0 : types[i];
+    if (ty > 5) throw std::invalid_argument("particle " + std::to_string(i) + " has type " + std::to_string(ty) + " (valid: 0-5)");
+    n_gas += ty == 0;
+  }
+  if (n == 0 || (n_gas == 0 && !prm.gravity)) throw std::invalid_argument("no gas particles");
+  if (n_gas < n && !prm.gravity)
+    throw std::invalid_argument("collisionless particles need gravity (Gravity.enabled)");
   if (n >= (std::size_t(1) << 32)) throw std::invalid_argument("more than 2^32 particles in one engine");
   p.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     if (!(mass[i] > 0.0) || !std::isfinite(mass[i]))
       throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
                                   ") has a non-positive or non-finite mass");
-    if (!(u[i] > 0.0) || !std::isfinite(u[i]))
+    const std::uint8_t ty = types.empty() ? 0 : types[i];
+    p.type[i] = ty;
+    if (ty == 0 && (!(u[i] > 0.0) || !std::isfinite(u[i])))
       throw std::invalid_argument("particle " + std::to_string(i) + " (ID " + std::to_string(ids[i]) +
                                   ") has a non-positive or non-finite internal energy");
     for (int k = 0; k < 3; ++k) {
@@ -65,13 +200,13 @@ Engine::Engine(const EngineParams& params, const std::vector<double>& pos, const
     }
     p.mass[i] = mass[i];
     p.ids[i] = ids[i];
-    p.u[i] = u[i];
-    p.h[i] = h[i];
+    p.u[i] = ty == 0 ? u[i] : 0.0;
+    p.h[i] = ty == 0 ? h[i] : 0.0;
     p.alpha[i] = prm.viscosity_e == Viscosity::constant ? prm.alpha : prm.alpha_min;
     p.balsara[i] = 1.0;
     p.dt_limit[i] = std::numeric_limits<double>::infinity();
     p.active[i] = 1;
-    p.entropy[i] = p.entropy_pred[i] = 1.0;  // placeholder until densities are known
+    p.entropy[i] = p.entropy_pred[i] = ty == 0 ? 1.0 : 0.0;  // placeholder until densities are known
   }
   initialise();
 }
@@ -82,7 +217,7 @@ std::vector<std::int32_t> Engine::active_leaves() const {
   for (auto l : tree.leaves) {
     const TreeNode& nd = tree.nodes[l];
     for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
-      if (p.active[i]) { out.push_back(l); break; }
+      if (p.active[i] && p.is_gas(i)) { out.push_back(l); break; }
   }
   return out;
 }
@@ -129,19 +264,23 @@ void Engine::initialise() {
   // node holding >= 2 n_ngb particles above each leaf (leaves alone can be flat slabs of a lattice).
   guess_smoothing_lengths(0, 0.0);
   tree.update_h_max(p);
-  const std::vector<double> u_target(p.u.begin(), p.u.end());
+  // u_target: the comoving u_c = u a^(3(gamma-1)) (particles.hpp).
+  std::vector<double> u_target(p.u.begin(), p.u.end());
+  for (double& v : u_target) v /= hfac_;
   const double g = prm.gamma;
   {
     Timer t(timers, "density");
     density(true);
     // Entropy from u: A = (gamma-1) u / rho_thermo^(gamma-1). In PESPH rho_thermo = Y/S depends on
     // the entropies themselves: iterate to a fixed point (Hopkins 2013 §2; physics notes §3).
-    for (std::size_t i = 0; i < p.n; ++i) p.entropy_pred[i] = (g - 1.0) * u_target[i] / std::pow(p.rho[i], g - 1.0);
+    for (std::size_t i = 0; i < p.n; ++i)
+      if (p.is_gas(i)) p.entropy_pred[i] = (g - 1.0) * u_target[i] / std::pow(p.rho[i], g - 1.0);
     if (prm.formulation_e == Formulation::pressure_entropy) {
       for (int it = 0; it < 100; ++it) {
         density(true);
         double max_change = 0.0;
         for (std::size_t i = 0; i < p.n; ++i) {
+          if (!p.is_gas(i)) continue;
           const double S = std::pow(p.entropy_pred[i], 1.0 / g);
           const double A_new = (g - 1.0) * u_target[i] / std::pow(p.Y[i] / S, g - 1.0);
           max_change = std::max(max_change, std::abs(A_new / p.entropy_pred[i] - 1.0));
@@ -154,6 +293,7 @@ void Engine::initialise() {
   }
   for (std::size_t i = 0; i < p.n; ++i) {
     p.entropy[i] = p.entropy_pred[i];
+    if (!p.is_gas(i)) continue;
     p.div_v_prev[i] = p.div_v[i];
     update_thermo(i);
     p.v_sig[i] = 2.0 * p.csound[i];
@@ -164,6 +304,10 @@ void Engine::initialise() {
     Timer t(timers, "force");
     force();
   }
+  // Gravity: Barnes-Hut first, then once more with the relative criterion (GADGET practice).
+  gravity_forces(true, true);
+  gravity_forces(true, false);
+  update_dpdt();
   {
     Timer t(timers, "timestep");
     // First bins from the criteria alone, then enforce the limiter's hierarchy by lowering bins
@@ -181,13 +325,13 @@ void Engine::guess_smoothing_lengths(std::int32_t node, double inherited) {
   double guess = inherited;
   double vol = 1.0;
   for (int k = 0; k < 3; ++k) vol *= nd.hi[k] - nd.lo[k];
-  if ((node == 0 || nd.count >= 2 * prm.n_ngb) && vol > 0.0)
-    guess = std::cbrt(3.0 * prm.n_ngb * vol / (4.0 * kernels::pi * nd.count));
+  if ((node == 0 || nd.n_gas >= 2 * prm.n_ngb) && vol > 0.0 && nd.n_gas > 0)
+    guess = std::cbrt(3.0 * prm.n_ngb * vol / (4.0 * kernels::pi * nd.n_gas));
   if (!(guess > 0.0) || !std::isfinite(guess)) guess = 1.0;
   if (nd.n_children == 0) {
     const double g = std::clamp(guess, std::max(prm.h_min, 1e-100), prm.h_max);
     for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
-      if (!(p.h[i] > 0.0)) p.h[i] = g;
+      if (p.is_gas(i) && !(p.h[i] > 0.0)) p.h[i] = g;
     return;
   }
   for (int c = 0; c < nd.n_children; ++c) guess_smoothing_lengths(nd.child_first + c, guess);
@@ -195,14 +339,17 @@ void Engine::guess_smoothing_lengths(std::int32_t node, double inherited) {
 
 void Engine::drift_to(integertime_t ti_new) {
   Timer t(timers, "kick_drift");
-  const double t_old = time_of(ti_current), t_new = time_of(ti_new), dt = t_new - t_old;
-  const double tick = dt_tick();
+  const double dfac = factor(f_drift, double(ti_current), double(ti_new));
+  set_epoch(ti_new);
   const bool per = prm.periodic;
   const auto L = prm.box_size;
+  const double tn = double(ti_new);
+  const double pm_mid = double(ti_pm_begin) + 0.5 * double(bin_ticks(timebin_t(pm_bin())));
+  const double kpm = prm.long_range ? factor(f_grav, pm_mid, tn) : 0.0;
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     for (int k = 0; k < 3; ++k) {
-      double x = p.pos[3 * i + k] + p.vel[3 * i + k] * dt;
+      double x = p.pos[3 * i + k] + p.vel[3 * i + k] * dfac;
       if (per) {
         if (x >= L[k]) x -= L[k] * std::floor(x / L[k]);
         else if (x < 0.0) x += L[k] * std::ceil(-x / L[k]);
@@ -212,14 +359,17 @@ void Engine::drift_to(integertime_t ti_new) {
     }
     // Predicted quantities at t_new (used for every particle that enters a sum as a neighbour):
     // v and A from the kicked values and the last derivatives; rho, Y and H linearly from the
-    // last density evaluation with d(ln rho)/dt = -div v (linear, not exponential, so deep
+    // last density evaluation with d(ln rho_c)/dt = -(div v - 3H) (linear, not exponential, so deep
     // time bins cannot run away; physics notes §6).
-    const double t_mid = time_of(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i])) * tick;
-    const double dtm = t_new - t_mid;
-    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * dtm;
-    p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * dtm, 0.5 * p.entropy[i]);
-    const double dtd = t_new - time_of(p.ti_density[i]);
-    const double fac = std::clamp(1.0 - p.div_v[i] * dtd, 0.5, 2.0);
+    const double t_mid = double(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i]));
+    const double kh = factor(f_hydro, t_mid, tn), kg = factor(f_grav, t_mid, tn);
+    for (int k = 0; k < 3; ++k)
+      p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * kh + p.gacc[3 * i + k] * kg + p.pm_acc[3 * i + k] * kpm;
+    if (!p.is_gas(i)) continue;
+    p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * factor(f_entropy, t_mid, tn), 0.5 * p.entropy[i]);
+    const double td = double(p.ti_density[i]);
+    const double dlnrho = -(p.div_v[i] * factor(f_time, td, tn) - (prm.comoving ? 3.0 * (tau_of(tn) - tau_of(td)) : 0.0));
+    const double fac = std::clamp(1.0 + dlnrho, 0.5, 2.0);
     p.rho[i] = p.rho_base[i] * fac;
     p.Y[i] = p.Y_base[i] * fac;
     p.h[i] = std::min(p.h_base[i] / std::cbrt(fac), prm.h_max);
@@ -247,12 +397,12 @@ bool Engine::step_forces(StepInfo& info) {
   {
     Timer t(timers, "density");
     info.h_iterations = density(false);
-    const double tick = dt_tick();
 #pragma omp parallel for schedule(static)
     for (std::size_t i = 0; i < p.n; ++i) {
-      if (!p.active[i]) continue;
+      if (!p.active[i] || !p.is_gas(i)) continue;
       update_thermo(i);
-      update_viscosity(i, double(bin_ticks(p.bin[i])) * tick);
+      // alpha integrates over the physical time of the step that just ended
+      update_viscosity(i, factor(f_time, double(p.ti_begin[i]), double(ti_current)));
     }
     tree.update_h_max(p);
   }
@@ -260,6 +410,8 @@ bool Engine::step_forces(StepInfo& info) {
     Timer t(timers, "force");
     force();
   }
+  gravity_forces(false, false);
+  update_dpdt();
   info.time = time();
   info.dt = info.time - t_prev;
   info.n_active = n_active;
@@ -270,7 +422,27 @@ bool Engine::step_forces(StepInfo& info) {
 void Engine::step_finish(StepInfo& info) {
   {
     Timer t(timers, "timestep");
-    assign_timesteps();
+    const bool pm_sync = prm.long_range && (ti_current % bin_ticks(timebin_t(pm_bin()))) == 0;
+    if (pm_sync && !pm_pending_)
+      throw std::logic_error("a long-range (PM) force is due at this step but was not set "
+                             "(call set_long_range_acc in the step hook when long_range_due)");
+    const double half_pm = 0.5 * double(bin_ticks(timebin_t(pm_bin())));
+    if (pm_pending_) {
+      // Closing long-range half-kick of the PM step that ends now (every particle is at a step
+      // boundary here since no bin exceeds the PM bin), then the new acceleration.
+      const double kg = factor(f_grav, double(ti_pm_begin) + half_pm, double(ti_current));
+      for (std::size_t k = 0; k < 3 * p.n; ++k) p.vel[k] += kg * p.pm_acc[k];
+      std::copy(pm_new_.begin(), pm_new_.end(), p.pm_acc.begin());
+      ti_pm_begin = ti_current;
+      update_dpdt();
+    }
+    assign_timesteps(pm_pending_);
+    if (pm_pending_) {
+      const double kg = factor(f_grav, double(ti_current), double(ti_current) + half_pm);
+      for (std::size_t k = 0; k < 3 * p.n; ++k) p.vel[k] += kg * p.pm_acc[k];  // opening half-kick
+      pm_pending_ = false;
+      pm_new_.clear();
+    }
     info.n_woken = limiter_wakeup();
   }
   in_step_ = false;
@@ -299,7 +471,9 @@ void Engine::check_hook_call(const char* what, const std::vector<std::uint32_t>&
 
 void Engine::add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt) {
   check_hook_call("add_entropy_rate", idx, dAdt);
-  for (std::size_t k = 0; k < idx.size(); ++k) p.dAdt[idx[k]] += dAdt[k];
+  // Rates per unit physical time -> the engine's comoving rate (kick factor int a^-(3(g-1)/2+1) dt).
+  const double conv = prm.comoving ? 1.0 / (cfac_ / a_) : 1.0;
+  for (std::size_t k = 0; k < idx.size(); ++k) p.dAdt[idx[k]] += conv * dAdt[k];
 }
 
 void Engine::limit_timestep(const std::vector<std::uint32_t>& idx, const std::vector<double>& dt) {
@@ -322,7 +496,7 @@ Conserved Engine::conserved() const {
     c.angular_momentum[1] += m * (x[2] * v[0] - x[0] * v[2]);
     c.angular_momentum[2] += m * (x[0] * v[1] - x[1] * v[0]);
     c.kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    c.thermal += m * p.u[i];
+    c.thermal += m * p.u[i] * hfac_;  // physical u
   }
   return c;
 }
@@ -333,7 +507,8 @@ std::size_t Engine::memory_bytes() {
     b += v.capacity() * sizeof(typename std::decay_t<decltype(v)>::value_type);
   });
   b += tree.nodes.capacity() * sizeof(TreeNode) + tree.leaves.capacity() * sizeof(std::int32_t);
-  b += mS_.capacity() * sizeof(double);
+  b += mS_.capacity() * sizeof(double) + eps_.capacity() * sizeof(double) + dpdt_.capacity() * sizeof(double);
+  b += moments_.capacity() * sizeof(NodeMoments);
   return b;
 }
 
@@ -344,7 +519,8 @@ void Engine::compute_density_all() {
     Timer t(timers, "density");
     density(true);
   }
-  for (std::size_t i = 0; i < p.n; ++i) update_thermo(i);
+  for (std::size_t i = 0; i < p.n; ++i)
+    if (p.is_gas(i)) update_thermo(i);
   tree.update_h_max(p);
   std::fill(p.active.begin(), p.active.end(), 0);
 }

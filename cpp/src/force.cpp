@@ -19,6 +19,12 @@
 //   v_sig,c = max(c_i + c_j - 3 w_ij, 0), L_ij = |P_i - P_j|/(P_i + P_j).
 // du/dt is converted to dA/dt with the formulation's thermodynamic density (rho or Y/S):
 //   dA/dt = (gamma-1) rho_thermo^(1-gamma) du/dt = (A/u) du/dt.
+// Comoving runs (GADGET-2 conventions, Springel 2005 §3.2): every quantity is comoving (x, H,
+// rho_c, A, c_c = sqrt(gamma P_c / rho_c)) except the pair velocity, which is the physical
+// relative velocity including the Hubble flow, (w_ij.r/|r|)/a + H a |r|, in units of the comoving
+// sound speed (divided by a^-3(gamma-1)/2): vdotr = visc_v w_ij.r + visc_h r^2. With that one
+// change the pressure and viscous accelerations are the comoving f_c of dw/dt = a^-3(gamma-1) f_c
+// and the entropy rate is the comoving r_c of dA/dt = a^-(3(gamma-1)/2+1) r_c (cosmology.hpp).
 #include <algorithm>
 #include <cmath>
 
@@ -34,6 +40,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
   const double dcl = prm.density_contrast_limit, alpha_c = prm.alpha_cond;
   const bool constant_alpha = prm.viscosity_e == Viscosity::constant;
   const MinImage img = e.tree.image();
+  const double cv = e.visc_v_, ch = e.visc_h_;  // comoving frame factors (1, 0 outside cosmology)
 #pragma omp parallel
   {
     std::vector<std::uint32_t> cand;
@@ -44,11 +51,11 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
       const TreeNode& leaf = e.tree.nodes[leaves[l]];
       double Hmax = 0.0;
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
-        if (p.active[i]) Hmax = std::max(Hmax, p.h[i]);
+        if (p.active[i] && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
       e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
-        if (!p.active[i]) continue;
+        if (!p.active[i] || !p.is_gas(i)) continue;
         const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
         const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
         const double Hi = p.h[i], Hi2 = Hi * Hi, hinv_i = p.h_inv[i], hinv4_i = hinv_i * hinv_i * hinv_i * hinv_i;
@@ -84,7 +91,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
           const double f_ji = 1.0 - p.q_over_x[j] * std::min(x_j * inv_x_i, dcl);
           const double pres = x_i * x_j * (Poy2_i * f_ij * Fi + p.P_over_y2[j] * f_ji * Fj) * minv_i;
           const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
-          const double vdotr = dvx * dx + dvy * dy + dvz * dz;
+          const double vdotr = cv * (dvx * dx + dvy * dy + dvz * dz) + ch * r2;
           const double wij = vdotr * rinv;
           const double w_neg = std::min(wij, 0.0);  // approaching pairs only (viscosity)
           const double c_j = p.csound[j];

@@ -55,7 +55,9 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
 }  // namespace
 
 void Engine::update_viscosity(std::size_t i, double dt) {
-  const double c = p.csound[i], H = p.h[i], divv = p.div_v[i];
+  // Physical quantities (seed §2.3: the switches act on the physical velocity field including the
+  // Hubble flow; div_v and curl_v are stored physical, dt is physical time).
+  const double c = p.csound[i] * cfac_, H = p.h[i] * a_, divv = p.div_v[i];
   switch (prm.viscosity_e) {
     case Viscosity::constant:
       p.alpha[i] = prm.alpha;
@@ -85,7 +87,7 @@ void Engine::update_viscosity(std::size_t i, double dt) {
       if (alpha_loc > a) {
         a = alpha_loc;
       } else {
-        const double vs = std::max(p.v_sig[i], 2.0 * c);
+        const double vs = std::max(p.v_sig[i] * cfac_, 2.0 * c);
         const double tau = H / (prm.visc_decay_length * vs);
         a = alpha_loc + (a - alpha_loc) * std::exp(-dt / tau);
       }
@@ -103,21 +105,36 @@ void Engine::update_viscosity(std::size_t i, double dt) {
 }
 
 /// New bin for an active particle from the Courant and acceleration criteria (GADGET-2 forms:
-/// dt = 2 C H / v_sig, dt = sqrt(2 eta H / |a|)) and dt_max, before hierarchy constraints.
+/// dt = 2 C H / v_sig, dt = sqrt(2 eta L / |a|)) and dt_max, before hierarchy constraints. All
+/// criteria in physical time (converted to d ln a = H dt in comoving runs; dt_max and dt_min are
+/// on the timeline: d ln a in comoving runs). L is H for hydrodynamics alone; with gravity the
+/// softening (GADGET), for gas min(H, softening).
 timebin_t Engine::criteria_bin(std::size_t i) const {
-  double dt = 2.0 * prm.courant * p.h[i] / p.v_sig[i];
-  const double a2 = p.acc[3 * i] * p.acc[3 * i] + p.acc[3 * i + 1] * p.acc[3 * i + 1] + p.acc[3 * i + 2] * p.acc[3 * i + 2];
-  if (a2 > 0.0) dt = std::min(dt, std::sqrt(2.0 * prm.eta_acc * p.h[i] / std::sqrt(a2)));
-  dt = std::min({dt, prm.dt_max, p.dt_limit[i]});
-  dt = std::max(dt, prm.dt_min);
-  return timebin_t(std::clamp<int>(bin_for_ticks(dt / dt_tick()), 0, max_bin));
+  const bool gas = p.is_gas(i);
+  double dt = std::numeric_limits<double>::infinity();
+  const double h_phys = p.h[i] * a_;
+  if (gas) dt = 2.0 * prm.courant * h_phys / (p.v_sig[i] * cfac_);
+  const double* g = dpdt_.empty() ? &p.acc[3 * i] : &dpdt_[3 * i];
+  const double a2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+  double L = h_phys;
+  if (prm.gravity) {
+    const double eps = eps_.empty() ? 0.0 : eps_[i] * a_;
+    L = gas ? std::min(h_phys, eps) : eps;
+  }
+  // |physical acceleration| = |dw/dt| / a (cosmology.hpp)
+  if (a2 > 0.0) dt = std::min(dt, std::sqrt(2.0 * prm.eta_acc * L * a_ / std::sqrt(a2)));
+  dt = std::min(dt, p.dt_limit[i]);
+  double dtau = prm.comoving ? dt * hubble_ : dt;
+  dtau = std::min(dtau, prm.dt_max);
+  dtau = std::max(dtau, prm.dt_min);
+  return timebin_t(std::clamp<int>(bin_for_ticks(dtau / dt_tick()), 0, max_bin));
 }
 
 void Engine::enforce_initial_hierarchy() {
   const int lim = prm.limiter_bins;
   for (int round = 0; round < 64; ++round) {
     std::vector<timebin_t> min_bin(p.bin.begin(), p.bin.end());
-    for_each_pair(*this, [](std::uint32_t) { return true; },
+    for_each_pair(*this, [&](std::uint32_t i) { return p.is_gas(i); },
                   [&](int, std::uint32_t i, std::uint32_t j, double) {
                     min_bin[i] = std::min(min_bin[i], p.bin[j]);  // each i writes only min_bin[i]
                   });
@@ -131,53 +148,60 @@ void Engine::enforce_initial_hierarchy() {
 }
 
 void Engine::assign_opening_kicks() {
-  const double tick = dt_tick();
   for (std::size_t i = 0; i < p.n; ++i) {
     p.ti_begin[i] = ti_current;
-    const double dt = double(bin_ticks(p.bin[i])) * tick;
-    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] = p.vpred[3 * i + k] + 0.5 * dt * p.acc[3 * i + k];
-    p.entropy[i] = std::max(p.entropy_pred[i] + 0.5 * dt * p.dAdt[i], 0.5 * p.entropy_pred[i]);
+    const double t0 = double(ti_current), mid = t0 + 0.5 * double(bin_ticks(p.bin[i]));
+    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] = p.vpred[3 * i + k];
+    kick(i, t0, mid);
+    if (p.is_gas(i))
+      p.entropy[i] = std::max(p.entropy_pred[i] + factor(f_entropy, t0, mid) * p.dAdt[i], 0.5 * p.entropy_pred[i]);
   }
 }
 
-void Engine::assign_timesteps() {
-  const double tick = dt_tick();
+void Engine::assign_timesteps(bool pm_synced) {
   const int lim = prm.limiter_bins;
+  const double now = double(ti_current);
+  // vel holds the long-range kick to the middle of the PM step; the synchronised velocity adds
+  // the rest of it (nothing when the PM step was just closed).
+  const double pm_mid = double(ti_pm_begin) + 0.5 * double(bin_ticks(timebin_t(pm_bin())));
+  const double kpm = (prm.long_range && !pm_synced) ? factor(f_grav, pm_mid, now) : 0.0;
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     if (!p.active[i]) continue;
-    const double dt_old = double(bin_ticks(p.bin[i])) * tick;
+    const double mid_old = double(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i]));
     // Closing half-kick of the step that ends now, with the new forces (KDK).
-    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += 0.5 * dt_old * p.acc[3 * i + k];
-    const double A_full = std::max(p.entropy[i] + 0.5 * dt_old * p.dAdt[i], 0.5 * p.entropy[i]);
+    kick(i, mid_old, now);
+    const bool gas = p.is_gas(i);
+    const double A_full = gas ? std::max(p.entropy[i] + factor(f_entropy, mid_old, now) * p.dAdt[i], 0.5 * p.entropy[i]) : 0.0;
     int b = criteria_bin(i);
     p.dt_limit[i] = std::numeric_limits<double>::infinity();  // a hook's cap holds for one step
     b = std::min<int>(b, p.bin[i] + 1);  // grow by at most a factor 2 per step
-    if (prm.limiter) b = std::min<int>(b, p.min_ngb_bin[i] + lim);
+    if (prm.limiter && gas) b = std::min<int>(b, p.min_ngb_bin[i] + lim);
     b = align_bin(timebin_t(std::clamp(b, 0, max_bin)), ti_current);
     p.bin[i] = timebin_t(b);
     p.ti_begin[i] = ti_current;
-    const double dt_new = double(bin_ticks(p.bin[i])) * tick;
-    for (int k = 0; k < 3; ++k) {
-      p.vpred[3 * i + k] = p.vel[3 * i + k];
-      p.vel[3 * i + k] += 0.5 * dt_new * p.acc[3 * i + k];  // opening half-kick of the new step
+    const double mid_new = now + 0.5 * double(bin_ticks(p.bin[i]));
+    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + kpm * p.pm_acc[3 * i + k];
+    kick(i, now, mid_new);  // opening half-kick of the new step
+    if (gas) {
+      p.entropy_pred[i] = A_full;
+      p.entropy[i] = std::max(A_full + factor(f_entropy, now, mid_new) * p.dAdt[i], 0.5 * A_full);
     }
-    p.entropy_pred[i] = A_full;
-    p.entropy[i] = std::max(A_full + 0.5 * dt_new * p.dAdt[i], 0.5 * A_full);
   }
 }
 
 void Engine::truncate_step(std::size_t j, timebin_t new_bin) {
   // End j's step at ti_current and start a shorter one: undo the unused part of the opening
   // half-kick (with j's last acceleration) and apply the new opening half-kick.
-  const double tick = dt_tick();
   const timebin_t b = align_bin(std::min(new_bin, p.bin[j]), ti_current);
-  const double elapsed = double(ti_current - p.ti_begin[j]) * tick;
-  const double dt_old = double(bin_ticks(p.bin[j])) * tick, dt_new = double(bin_ticks(b)) * tick;
-  const double shift = elapsed - 0.5 * dt_old + 0.5 * dt_new;
-  for (int k = 0; k < 3; ++k) p.vel[3 * j + k] += shift * p.acc[3 * j + k];
-  const double A_now = p.entropy[j] + (elapsed - 0.5 * dt_old) * p.dAdt[j];
-  p.entropy[j] = std::max(A_now + 0.5 * dt_new * p.dAdt[j], 0.5 * std::max(A_now, 0.0) + 1e-300);
+  const double now = double(ti_current);
+  const double mid_old = double(p.ti_begin[j]) + 0.5 * double(bin_ticks(p.bin[j]));
+  const double mid_new = now + 0.5 * double(bin_ticks(b));
+  kick(j, mid_old, mid_new);
+  if (p.is_gas(j)) {
+    const double A_now = p.entropy[j] + factor(f_entropy, mid_old, now) * p.dAdt[j];
+    p.entropy[j] = std::max(A_now + factor(f_entropy, now, mid_new) * p.dAdt[j], 0.5 * std::max(A_now, 0.0) + 1e-300);
+  }
   p.bin[j] = b;
   p.ti_begin[j] = ti_current;
 }
@@ -192,7 +216,7 @@ std::size_t Engine::limiter_wakeup() {
   std::vector<std::uint8_t> source(p.n, 0);
   std::size_t n_sources = 0;
   for (std::size_t i = 0; i < p.n; ++i)
-    if (p.active[i] && p.max_ngb_bin[i] + 1 > p.bin[i] + lim) { source[i] = 1; ++n_sources; }
+    if (p.active[i] && p.is_gas(i) && p.max_ngb_bin[i] + 1 > p.bin[i] + lim) { source[i] = 1; ++n_sources; }
   if (n_sources == 0) return 0;
   std::size_t n_changed_total = 0;
   for (int round = 0; round < 64; ++round) {
@@ -240,9 +264,11 @@ void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<doub
   for (std::size_t k = 0; k < idx.size(); ++k) {
     const auto j = idx[k];
     if (j >= p.n) throw std::out_of_range("set_u: particle index " + std::to_string(j) + " out of range");
+    if (!p.is_gas(j)) throw std::invalid_argument("set_u: particle " + std::to_string(j) + " is not gas");
     if (!(u_new[k] > 0.0) || !std::isfinite(u_new[k]))
       throw std::invalid_argument("set_u: internal energy must be positive and finite");
-    const double A = (prm.gamma - 1.0) * u_new[k] / std::pow(p.rho_thermo[j], prm.gamma - 1.0);
+    // physical u -> comoving u_c = u a^(3(gamma-1)) (particles.hpp)
+    const double A = (prm.gamma - 1.0) * (u_new[k] / hfac_) / std::pow(p.rho_thermo[j], prm.gamma - 1.0);
     const double c_old = p.csound[j];
     // The new entropy holds from now on: both the kicked and the predicted values take it.
     p.entropy[j] = A;
@@ -258,7 +284,7 @@ void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<doub
 std::vector<int> Engine::max_neighbour_bin_difference() {
   std::vector<int> out(p.n, 0);
   // Gather neighbours only (r < H_i): each i writes only out[i].
-  for_each_pair(*this, [](std::uint32_t) { return true; },
+  for_each_pair(*this, [&](std::uint32_t i) { return p.is_gas(i); },
                 [&](int, std::uint32_t i, std::uint32_t j, double r2) {
                   if (r2 < p.h[i] * p.h[i]) out[i] = std::max(out[i], int(p.bin[j]) - int(p.bin[i]));
                 });

@@ -129,8 +129,10 @@ void Tree::compute_bounds(const Particles& p, std::int32_t node) {
   nd.lo = {1e300, 1e300, 1e300};
   nd.hi = {-1e300, -1e300, -1e300};
   nd.h_max = 0.0;
+  nd.n_gas = 0;
   if (nd.n_children == 0) {
     for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) {
+      nd.n_gas += p.is_gas(i) ? 1u : 0u;
       for (int k = 0; k < 3; ++k) {
         nd.lo[k] = std::min(nd.lo[k], p.pos[3 * i + k]);
         nd.hi[k] = std::max(nd.hi[k], p.pos[3 * i + k]);
@@ -148,6 +150,7 @@ void Tree::compute_bounds(const Particles& p, std::int32_t node) {
       me.hi[k] = std::max(me.hi[k], ch.hi[k]);
     }
     me.h_max = std::max(me.h_max, ch.h_max);
+    me.n_gas += ch.n_gas;
   }
 }
 
@@ -176,16 +179,17 @@ void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& 
   stack[top++] = 0;
   while (top > 0) {
     const TreeNode& nd = nodes[stack[--top]];
+    if (nd.n_gas == 0) continue;  // SPH sums see gas only
     const double r = symmetric ? std::max(radius, nd.h_max) : radius;
     if (box_dist2(lo, hi, nd) >= r * r) continue;
     if (nd.n_children == 0) {
-      if (ranges)
-        ranges->push_back({std::int32_t(&nd - nodes.data()), std::uint32_t(idx.size()),
-                           std::uint32_t(idx.size() + nd.count)});
+      const std::uint32_t begin = std::uint32_t(idx.size());
       for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
+        if (!p.is_gas(j)) continue;
         idx.push_back(j);
         for (int k = 0; k < 3; ++k) xs.push_back(p.pos[3 * j + k]);
       }
+      if (ranges) ranges->push_back({std::int32_t(&nd - nodes.data()), begin, std::uint32_t(idx.size())});
     } else {
       for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
     }

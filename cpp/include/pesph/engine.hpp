@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "cosmology.hpp"
+#include "gravity.hpp"
 #include "params.hpp"
 #include "particles.hpp"
 #include "tree.hpp"
@@ -20,7 +22,7 @@ struct StepInfo {
 };
 
 struct Conserved {
-  double mass = 0, kinetic = 0, thermal = 0;
+  double mass = 0, kinetic = 0, thermal = 0;  ///< kinetic from w (peculiar only outside cosmology)
   std::array<double, 3> momentum{0, 0, 0}, angular_momentum{0, 0, 0};
 };
 
@@ -34,15 +36,41 @@ class Engine {
   std::map<std::string, double> timers;  ///< cumulative wall seconds per phase
   StepInfo last;
 
+  /// u: physical specific internal energy (ignored for non-gas types); types: GADGET types (empty =
+  /// all gas). In comoving runs vel is w = a^2 dx/dt (GADGET's file velocities times sqrt(a)).
   Engine(const EngineParams& params, const std::vector<double>& pos, const std::vector<double>& vel,
          const std::vector<double>& mass, const std::vector<double>& u, const std::vector<double>& h,
-         const std::vector<std::uint64_t>& ids);
+         const std::vector<std::uint64_t>& ids, const std::vector<std::uint8_t>& types = {});
   /// Empty engine to be filled from a saved state (restart).
   explicit Engine(const EngineParams& params);
 
-  double time_of(integertime_t ti) const { return prm.time_begin + double(ti) * dt_tick(); }
-  double dt_tick() const { return (prm.time_end - prm.time_begin) / double(max_ticks); }
+  /// Timeline variable tau: t, or ln a in comoving runs; ticks may be fractional (half steps).
+  double tau_of(double ti) const { return tau_begin_ + ti * dt_tick(); }
+  /// Time t (scale factor a in comoving runs) at tick ti.
+  double time_of(integertime_t ti) const { return prm.comoving ? std::exp(tau_of(double(ti))) : tau_of(double(ti)); }
+  double dt_tick() const { return (tau_end_ - tau_begin_) / double(max_ticks); }
   double time() const { return time_of(ti_current); }
+  /// Integral of factor k (cosmology.hpp: f_time, f_grav, f_drift, f_hydro, f_entropy) between
+  /// ticks; outside cosmology every factor is the time interval.
+  double factor(int k, double ti0, double ti1) const {
+    return prm.comoving ? table_.integral(k, tau_of(ti0), tau_of(ti1)) : (ti1 - ti0) * dt_tick();
+  }
+  double scale_factor() const { return a_; }
+  double hubble() const { return hubble_; }
+  const Background& background() const { return bg_; }
+
+  // --- long-range (PM) force: Python computes it at PM steps (the largest time bin) ---
+  int pm_bin() const;
+  /// True when a new long-range force must be supplied now: inside a step hook at a PM step, or
+  /// before the first step.
+  bool long_range_due() const;
+  /// Set the long-range acceleration of every particle (comoving -grad phi_long, N x 3).
+  void set_long_range_acc(const std::vector<double>& acc);
+  integertime_t ti_pm_begin = 0;
+  bool pm_initialised = false;
+  /// Potentials of all particles from the tree at the current positions (isolated gravity
+  /// diagnostics; short-range only with TreePM). Does not change the integration state.
+  std::vector<double> potential_all();
 
   StepInfo step();
   /// The step in two halves, so that subgrid modules (cooling, star formation) can act on the
@@ -52,9 +80,10 @@ class Engine {
   bool step_forces(StepInfo& info);
   void step_finish(StepInfo& info);
   /// Add to dA/dt of particles active in the current step (e.g. radiative cooling over the step
-  /// that just ended, as an entropy rate); only valid between step_forces() and step_finish().
+  /// that just ended, as an entropy rate per unit PHYSICAL time); only valid between
+  /// step_forces() and step_finish().
   void add_entropy_rate(const std::vector<std::uint32_t>& idx, const std::vector<double>& dAdt);
-  /// Cap the next step of active particles (e.g. a fraction of the cooling time); only valid
+  /// Cap the next step of active particles (physical time, e.g. a fraction of the cooling time); only valid
   /// between step_forces() and step_finish(); the cap applies to the step assigned now.
   void limit_timestep(const std::vector<std::uint32_t>& idx, const std::vector<double>& dt);
   Conserved conserved() const;
@@ -64,7 +93,7 @@ class Engine {
   /// Feedback hook (Durier & Dalla Vecchia 2012): end the particles' steps now and put them on the
   /// shortest step in use, so their forces and steps are recomputed at the next sync point.
   void wake(const std::vector<std::uint32_t>& idx);
-  /// Set the specific internal energy of particles (energy injection) and wake them.
+  /// Set the (physical) specific internal energy of gas particles (energy injection) and wake them.
   void set_u(const std::vector<std::uint32_t>& idx, const std::vector<double>& u_new);
 
   /// Recompute densities and smoothing lengths of every particle at the current positions.
@@ -75,11 +104,14 @@ class Engine {
  private:
   // phases (density.cpp, force.cpp, timestep.cpp, engine.cpp)
   void rebuild_tree();
+  void gravity_forces(bool all, bool barnes_hut);
+  void update_dpdt();                     ///< dw/dt of every particle (CD10 estimator, criteria)
+  void kick(std::size_t i, double ti0, double ti1);  ///< v and A over [ti0, ti1] with i's rates
   std::size_t density(bool all);          ///< h iteration + sums for active (or all) particles
   void update_thermo(std::size_t i);      ///< P, u, c, x, P/y^2 from (predicted) A, rho, Y
   void update_viscosity(std::size_t i, double dt_since);  ///< alpha and Balsara (seed §2.3)
   void force();
-  void assign_timesteps();                ///< closing kick, new bins, opening kick (active)
+  void assign_timesteps(bool pm_synced);  ///< closing kick, new bins, opening kick (active)
   timebin_t criteria_bin(std::size_t i) const;
   void enforce_initial_hierarchy();
   void assign_opening_kicks();
@@ -94,6 +126,25 @@ class Engine {
   void check_hook_call(const char* what, const std::vector<std::uint32_t>& idx,
                        const std::vector<double>& values) const;
   std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for the density loop
+
+ public:
+  // Frame factors at the current epoch (1 and 0 outside cosmology), used by the loops:
+  double a_ = 1.0, hubble_ = 0.0, hubble_dot_ = 0.0;
+  double cfac_ = 1.0;   ///< physical / comoving sound speed, a^(-3(gamma-1)/2)
+  double hfac_ = 1.0;   ///< a^(-3(gamma-1)): dw/dt = hfac f_c for the hydro force
+  double visc_v_ = 1.0, visc_h_ = 0.0;  ///< w_ij (c units) = visc_v (w_i-w_j).x/r + visc_h r
+  std::vector<double> eps_;   ///< softening of each particle at the current epoch (comoving)
+  std::vector<double> dpdt_;  ///< dw/dt (hydro + gravity) of each particle, N x 3
+  std::vector<NodeMoments> moments_;
+  GravityParams gravity_params() const;
+  void set_epoch(integertime_t ti);       ///< a, H and the frame factors at tick ti
+
+ private:
+  Background bg_;
+  FactorTable table_;
+  double tau_begin_ = 0.0, tau_end_ = 1.0;
+  bool pm_pending_ = false;
+  std::vector<double> pm_new_;
 };
 
 }  // namespace pesph

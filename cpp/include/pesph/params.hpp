@@ -3,6 +3,7 @@
 #pragma once
 #include <array>
 #include <cmath>
+#include <algorithm>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -13,6 +14,8 @@ namespace pesph {
 
 enum class Formulation { density_entropy, pressure_entropy };
 enum class Viscosity { constant, mm97, cd10 };
+
+inline constexpr double inf_() { return std::numeric_limits<double>::infinity(); }
 
 struct EngineParams {
   // --- scheme (strings, as in the YAML; resolved to enums below) ---
@@ -47,6 +50,24 @@ struct EngineParams {
   std::array<double, 3> box_size{1.0, 1.0, 1.0};
   int leaf_size = 16;
   double density_contrast_limit = 100.0;  ///< PESPH clamp of x_i/x_j in the grad-h term
+  // --- self-gravity (tree; plus a long-range PM force supplied by Python when long_range) ---
+  bool gravity = false;
+  double G = 43007.1;  ///< gravitational constant, internal units (kpc (km/s)^2 / 1e10 Msun)
+  /// Plummer-equivalent softening per particle type (comoving in cosmological runs), and its cap in
+  /// physical units (GADGET's SofteningComovingType / SofteningMaxPhysType): eps = min(eps_c, eps_max/a).
+  std::array<double, 6> softening{0, 0, 0, 0, 0, 0};
+  std::array<double, 6> softening_max_physical{inf_(), inf_(), inf_(), inf_(), inf_(), inf_()};
+  double grav_theta = 0.7;       ///< Barnes-Hut opening angle of the first force evaluation
+  double grav_err_tol = 0.0025;  ///< GADGET relative opening criterion afterwards
+  bool long_range = false;       ///< a PM long-range force is added (set_long_range_acc); periodic only
+  double r_split = 0.0;          ///< TreePM split scale r_s (comoving; > 0 when long_range)
+  double r_cut_factor = 4.5;     ///< tree force cut at r_cut_factor * r_split
+  // --- comoving integration (GADGET conventions; docs/cosmology.md) ---
+  /// time_begin/time_end are scale factors and the timeline variable is ln a; positions comoving,
+  /// velocities the canonical momentum per unit mass w = a^2 dx/dt, H0 in internal units
+  /// (0.1 for kpc/h and km/s), comoving densities, entropic function A the same in both frames.
+  bool comoving = false;
+  double omega_m = 0.3, omega_lambda = 0.7, omega_r = 0.0, hubble0 = 0.1;
 
   // --- resolved ---
   Formulation formulation_e = Formulation::pressure_entropy;
@@ -81,6 +102,21 @@ struct EngineParams {
     need(h_min >= 0.0 && h_max > h_min, "need 0 <= h_min < h_max");
     if (periodic)
       for (double L : box_size) need(L > 0.0 && std::isfinite(L), "box_size must be positive and finite");
+    need(G > 0.0, "G must be > 0");
+    for (int t = 0; t < 6; ++t)
+      need(softening[t] >= 0.0 && softening_max_physical[t] > 0.0, "softenings must be >= 0");
+    need(grav_theta > 0.0 && grav_theta < 2.0, "grav_theta must be in (0, 2)");
+    need(grav_err_tol > 0.0, "grav_err_tol must be > 0");
+    need(!long_range || (periodic && gravity && r_split > 0.0),
+         "a long-range (PM) force needs gravity, a periodic box and r_split > 0");
+    need(r_cut_factor > 0.0, "r_cut_factor must be > 0");
+    if (long_range)
+      need(r_cut_factor * r_split < 0.5 * std::min({box_size[0], box_size[1], box_size[2]}),
+           "the tree cut r_cut_factor * r_split must be below half the box (use a finer PM mesh)");
+    if (comoving) {
+      need(time_begin > 0.0, "comoving runs need a scale factor time_begin > 0");
+      need(hubble0 > 0.0 && omega_m >= 0.0 && omega_r >= 0.0, "need hubble0 > 0, omega_m >= 0, omega_r >= 0");
+    }
   }
 };
 

@@ -4,8 +4,15 @@
 // Storage never moves once allocated (reordering permutes in place), so Python's zero-copy
 // views stay valid for the life of the engine.
 //
-// Frames: no cosmology yet, so comoving = physical. Units: the caller's (default kpc, 1e10 Msun,
-// km/s).
+// Particle types follow GADGET: 0 gas, 1 dark matter (4 stars later). Every type lives in the same
+// arrays so that one tree serves neighbours and gravity; the SPH fields of collisionless
+// particles are unused (zero).
+//
+// Frames: in comoving runs positions, smoothing lengths and densities are comoving, velocities
+// are the canonical momentum per unit mass w = a^2 dx/dt, u and c are the "comoving" values
+// A rho_c^(gamma-1)/(gamma-1) and sqrt(gamma A rho_c^(gamma-1)) (physical = comoving * a^-3(gamma-1)
+// and a^-3(gamma-1)/2); the entropic function A is frame-independent. Outside cosmology comoving
+// = physical. Units: the caller's (default kpc, 1e10 Msun, km/s; h-scaled in cosmology).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -24,6 +31,11 @@ struct Particles {
   std::vector<double> acc;   ///< hydrodynamic acceleration from the last force evaluation (N x 3)
   std::vector<double> mass;
   std::vector<std::uint64_t> ids;
+  std::vector<std::uint8_t> type;    ///< GADGET particle type (0 gas, 1 dark matter, ...)
+  // --- gravity (comoving -grad_x phi per unit mass; engine kick factors add the a-dependence) ---
+  std::vector<double> gacc;          ///< tree (short-range) gravitational acceleration (N x 3)
+  std::vector<double> pm_acc;        ///< long-range PM acceleration of the current PM step (N x 3)
+  std::vector<double> pot;           ///< tree (short-range) potential per unit mass
   // --- thermodynamics (A is the entropic function, P = A rho^gamma) ---
   std::vector<double> entropy;       ///< kicked A (start of step + dA/dt dt/2)
   std::vector<double> entropy_pred;  ///< A predicted to ti_current
@@ -60,6 +72,7 @@ struct Particles {
   std::vector<timebin_t> min_ngb_bin, max_ngb_bin;  ///< extreme bins among force neighbours
   std::vector<std::uint8_t> active;
 
+  bool is_gas(std::size_t i) const { return type[i] == 0; }
   void resize(std::size_t count);
   /// Apply new_order (new index k holds old particle new_order[k]) to every array, in place.
   void permute(const std::vector<std::uint32_t>& new_order);
@@ -67,7 +80,8 @@ struct Particles {
   /// Visit every array with its name (used by resize, permute and state save/restore).
   template <class F> void for_each_array(F&& f) {
     f("pos", pos, 3); f("vel", vel, 3); f("vpred", vpred, 3); f("acc", acc, 3);
-    f("mass", mass, 1); f("ids", ids, 1);
+    f("mass", mass, 1); f("ids", ids, 1); f("type", type, 1);
+    f("gacc", gacc, 3); f("pm_acc", pm_acc, 3); f("pot", pot, 1);
     f("entropy", entropy, 1); f("entropy_pred", entropy_pred, 1); f("dAdt", dAdt, 1);
     f("h", h, 1); f("rho", rho, 1); f("Y", Y, 1);
     f("h_base", h_base, 1); f("rho_base", rho_base, 1); f("Y_base", Y_base, 1);

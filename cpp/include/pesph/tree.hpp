@@ -29,6 +29,7 @@ struct TreeNode {
   std::array<double, 3> lo, hi;  ///< tight bounding box of the particles
   double h_max = 0.0;            ///< max H of the particles (for symmetric force searches)
   std::uint32_t first = 0, count = 0;
+  std::uint32_t n_gas = 0;        ///< gas particles below the node (SPH searches skip the rest)
   std::int32_t child_first = -1;  ///< index of the first child; children are contiguous
   std::int32_t n_children = 0;    ///< 0 for a leaf
 };
@@ -72,7 +73,7 @@ class Tree {
     return d2;
   }
 
-  /// Collect particles of leaves within `radius` of the box [lo, hi] (gather search), or, when
+  /// Collect gas particles of leaves within `radius` of the box [lo, hi] (gather search), or, when
   /// `symmetric`, within max(radius, node h_max) (force search). Callers take separations with
   /// image().apply(), which is exact for any group size (a shift relative to the group centre is
   /// not, once the group plus the search radius exceed half the box, e.g. in thin slabs).
