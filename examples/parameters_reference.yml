@@ -59,7 +59,8 @@ Snapshots:
   subdir: ""                  # directory for snapshots, relative to the output directory
   delta_time: null            # interval between snapshots from time_first (null: only the final snapshot)
   time_first: null            # time of the first snapshot; null: time_begin
-  times: null                 # explicit list of output times, e.g. [0.001, 0.005] (instead of delta_time)
+  times: null                 # explicit list of output times, e.g. [0.001, 0.005] (instead of delta_time); scale factors in cosmological runs
+  redshifts: null             # cosmological runs: output redshifts, e.g. [3.0, 2.0, 0.0] (instead of times)
   fields: null                # PartType0 datasets to write, e.g. [Coordinates, Density]; null for all
   mean_molecular_weight: 0.588   # mu used for the Temperature field (0.588: fully ionised primordial gas, X = 0.76)
 
@@ -72,6 +73,29 @@ Restarts:
 
 Tree:
   leaf_size: 16               # particles per tree leaf / active group
+
+Gravity:                      # docs/gravity.md
+  enabled: false              # switch self-gravity on (needed for dark matter particles); TreePM in periodic boxes, tree alone otherwise
+  G: null                     # gravitational constant in internal units; null: from Units (43007.1 for kpc, 1e10 Msun, km/s)
+  softening_gas: 0.0          # Plummer-equivalent softening of gas (comoving in cosmological runs; spline support 2.8x)
+  softening_dm: 0.0           # Plummer-equivalent softening of dark matter (type 1) and other collisionless types
+  max_physical_softening_gas: null  # cap on the physical gas softening (GADGET SofteningMaxPhys); null: none
+  max_physical_softening_dm: null   # cap on the physical dark-matter softening; null: none
+  opening_angle: 0.7          # Barnes-Hut opening angle of the first force evaluation
+  err_tol_force_acc: 0.0025   # GADGET relative opening criterion: open a node if G M l^2/r^4 > tol |a_old|
+  pm_mesh: null               # PM mesh cells per side (periodic boxes); null: the power of two >= 2 N^(1/3) of the most numerous type
+  r_split_cells: 1.25         # TreePM split scale r_s in mesh cells (Springel 2005)
+  r_cut_factor: 4.5           # tree force cut at r_cut_factor * r_s
+  output_accelerations: false # write GravAcceleration and Potential to snapshots
+
+Cosmology:                    # docs/cosmology.md; times become scale factors, dt_max a step in ln a (default 0.025)
+  enabled: false              # integrate in comoving coordinates with the scale factor as time
+  Omega_m: 0.3                # matter density parameter today
+  Omega_L: 0.7                # cosmological-constant density parameter today
+  Omega_b: 0.045              # baryon density parameter (headers, cooling)
+  Omega_r: 0.0                # radiation density parameter (0 as in GADGET-3)
+  h: 0.7                      # H0 / (100 km/s/Mpc)
+  h_scaled_units: true        # lengths and masses in units / h (H0 = 0.1 internal)
 
 Runtime:
   threads: 0                  # OpenMP threads; 0 for the OpenMP default (--threads overrides)

@@ -119,7 +119,7 @@ def test_type_and_range_errors_name_file_section_key(section, key, value, fragme
      "must be > time_begin"),
     ({"Viscosity": {"alpha_min": 3.0}}, "Viscosity.alpha_min", "must be <= alpha_max (2.0)"),
     ({"Kernel": {"h_min": 1.0, "h_max": 0.5}}, "Kernel.h_max", "must be > h_min"),
-    ({"Snapshots": {"delta_time": 0.1, "times": [0.5]}}, "Snapshots.times", "not both"),
+    ({"Snapshots": {"delta_time": 0.1, "times": [0.5]}}, "Snapshots.times", "only one of"),
     ({"Snapshots": {"times": [0.5, 0.2]}}, "Snapshots.times", "increasing"),
     ({"Snapshots": {"times": [0.5, 2.0]}}, "Snapshots.times", "outside [time_begin, time_end]"),
     ({"Snapshots": {"fields": ["Coordinates", "Densty"]}}, "Snapshots.fields",

@@ -187,7 +187,7 @@ def bad_value(name, index, value):
      r"PartType0/InternalEnergy must be > 0; particle index 9 \(ID 19\)"),
     ({"SmoothingLength": bad_value("SmoothingLength", 1, -0.5)}, r"SmoothingLength must be > 0"),
     ({"Coordinates": bad_value("Coordinates", 4, [0.5, 1.5, 0.5])},
-     r"particle index 4 \(ID 14\) at \[0.5, 1.5, 0.5\] lies outside the periodic box"),
+     r"particle index 4 \(PartType0, ID 14\) at \[0.5, 1.5, 0.5\] lies outside the periodic box"),
     ({"ParticleIDs": np.full(64, 3, dtype=np.uint64)}, r"ParticleIDs are not unique \(ID 3"),
     ({"ParticleIDs": np.linspace(0, 1, 64)}, r"ParticleIDs must be integers"),
     ({"Velocities": np.full((64, 3), b"a", dtype="S1")}, r"Velocities has non-numeric type"),

@@ -31,14 +31,15 @@ import numpy as np
 
 from pesph.config import Config, config_from_dict, load_config, to_engine_params, to_yaml
 from pesph.errors import ConfigError, InputError, OutputExistsError
-from pesph.io import (latest_restart, particles_from_engine, read_ic, read_restart,
-                      write_restart, write_snapshot)
+from pesph.io import (collisionless_from_engine, latest_restart, particles_from_engine, read_ic,
+                      read_restart, write_restart, write_snapshot)
 
 log = logging.getLogger("pesph")
 
 STAT_COLUMNS = ["time", "step", "mass", "px", "py", "pz", "Lx", "Ly", "Lz", "kinetic",
                 "thermal", "total", "rel_energy_error", "radiated"]
 RESTART_NAME = "restart.hdf5"
+_TYPE_NAMES = ["gas", "dark matter", "type-2", "type-3", "star", "type-5"]
 _OUR_OUTPUTS = ("used_parameters.yml", "statistics.csv", "timings.csv", "timings_summary.json",
                 "restart")
 
@@ -50,6 +51,10 @@ def output_times(config: Config) -> list[float]:
     none (only the final snapshot, which every run writes).
     """
     snaps, ti = config.Snapshots, config.TimeIntegration
+    if snaps.redshifts is not None:
+        if not config.Cosmology.enabled:
+            raise ConfigError(f"{config.source}: Snapshots.redshifts needs Cosmology.enabled")
+        return sorted(1.0 / (1.0 + z) for z in snaps.redshifts)
     if snaps.times is not None:
         return list(snaps.times)
     if snaps.delta_time is None:
@@ -158,6 +163,8 @@ class Simulation:
         self._status = "running"
         #: the cooling hook (pesph.cooling.coupling.CoolingHook) when Cooling.enabled, else None
         self.cooling = None
+        #: the PM hook (pesph.cosmology.pm_coupling.LongRangeGravity) of TreePM runs, else None
+        self.long_range = None
 
     # ------------------------------------------------------------------ setup
     def _prepare_output_dir(self, overwrite: bool) -> None:
@@ -198,7 +205,9 @@ class Simulation:
         if self._restart_data is not None:
             meta = self._restart_data.meta
             self._box = meta.get("box_size")
-            params = self._engine_params(self._box)
+            lr = meta.get("long_range")
+            params = self._engine_params(self._box, meta.get("time_begin"),
+                                         None if lr is None else lr["r_split"])
             state = dict(self._restart_data.state)
             cooling_state = state.pop("cooling", None)
             try:
@@ -209,6 +218,10 @@ class Simulation:
             self._next_output = int(meta.get("next_output", 0))
             self._e0 = meta.get("e0")
             self._wall_before = float(meta.get("wall_seconds", 0.0))
+            self._t_begin = meta.get("time_begin", cfg.TimeIntegration.time_begin)
+            if meta.get("long_range") is not None:
+                self._long_range_meta = dict(meta["long_range"])
+                self.long_range = self._make_long_range(**meta["long_range"])
             self._trim_csv("statistics.csv", engine.step_count)
             self._trim_csv("timings.csv", engine.step_count)
             self._build_cooling()
@@ -220,17 +233,38 @@ class Simulation:
                      engine.step_count)
             return engine
         self._build_cooling()
-        data = read_ic(ic.file, ic.periodic, ic.box_size)
+        grav, cosmo = cfg.Gravity, cfg.Cosmology
+        data = read_ic(ic.file, ic.periodic, ic.box_size, collisionless=grav.enabled)
         self._box = data["box_size"]
+        self._t_begin = cfg.TimeIntegration.time_begin
+        vel = data["vel"]
+        if cosmo.enabled:
+            if self._t_begin == 0.0:
+                self._t_begin = data["time"]
+                log.info("cosmology: starting at the IC file's scale factor a = %g (z = %g)",
+                         self._t_begin, 1.0 / self._t_begin - 1.0 if self._t_begin > 0 else math.inf)
+            if not 0.0 < self._t_begin < cfg.TimeIntegration.time_end:
+                raise ConfigError(f"{cfg.source}: TimeIntegration: need 0 < a_begin < time_end in a "
+                                  f"cosmological run (a_begin = {self._t_begin}; set time_begin or "
+                                  f"Header/Time of {ic.file})")
+            # GADGET file velocities are v_pec / sqrt(a); the engine integrates w = a^2 dx/dt.
+            vel = vel * self._t_begin**1.5
+        self._build_long_range(data)
         params = self._engine_params(self._box)
-        h = np.full(len(data["u"]), ic.h_guess) if ic.h_guess is not None else data["h"]
-        log.info("read %d gas particles from %s", len(data["u"]), ic.file)
+        h = data["h"].copy()
+        if ic.h_guess is not None:
+            h[data["types"] == 0] = ic.h_guess
+        counts = np.bincount(data["types"], minlength=6)
+        log.info("read %s from %s", ", ".join(f"{c} {_TYPE_NAMES[t]}" for t, c in enumerate(counts) if c),
+                 ic.file)
         try:
-            engine = _engine.Engine(params, data["pos"], data["vel"], data["mass"], data["u"], h,
-                                    data["ids"])
+            engine = _engine.Engine(params, data["pos"], vel, data["mass"], data["u"], h,
+                                    data["ids"], data["types"])
         except ValueError as exc:
             raise InputError(f"{ic.file}: the engine rejected the initial conditions: "
                              f"{exc}") from None
+        if self.long_range is not None:
+            self.long_range.start(engine)
         if self.cooling is not None:
             from pesph.cooling.coupling import IC_METALLICITY, CoolingHook, read_ic_metallicity
 
@@ -253,8 +287,38 @@ class Simulation:
 
         self.cooling = CoolingHook.from_config(self.config)
 
-    def _engine_params(self, box):
-        params = to_engine_params(self.config, box)
+    def _make_long_range(self, n_mesh, box_size, G, r_split_cells, r_split=None):
+        from pesph.cosmology.pm_coupling import LongRangeGravity
+
+        return LongRangeGravity(n_mesh, box_size, G, r_split_cells, workers=self.threads or 1)
+
+    def _build_long_range(self, data) -> None:
+        """The PM hook of a periodic run with gravity (TreePM), else None."""
+        cfg = self.config
+        self.long_range = None
+        if not (cfg.Gravity.enabled and cfg.InitialConditions.periodic):
+            return
+        from pesph.config.engine_params import gravitational_constant
+        from pesph.cosmology.pm_coupling import default_mesh
+
+        box = self._box
+        if box is None or not (box[0] == box[1] == box[2]):
+            raise ConfigError(f"{cfg.source}: TreePM gravity needs a cubic periodic box, got {box}")
+        n_mesh = cfg.Gravity.pm_mesh or default_mesh(np.bincount(data["types"]))
+        G = cfg.Gravity.G if cfg.Gravity.G is not None else gravitational_constant(cfg.Units)
+        self._long_range_meta = {"n_mesh": int(n_mesh), "box_size": float(box[0]), "G": float(G),
+                                 "r_split_cells": float(cfg.Gravity.r_split_cells)}
+        self.long_range = self._make_long_range(**self._long_range_meta)
+        self._long_range_meta["r_split"] = float(self.long_range.r_split)
+        log.info("TreePM: %d^3 mesh, r_s = %g, tree cut %g", n_mesh, self.long_range.r_split,
+                 cfg.Gravity.r_cut_factor * self.long_range.r_split)
+
+    def _engine_params(self, box, time_begin=None, r_split=None):
+        if time_begin is None:
+            time_begin = getattr(self, "_t_begin", None)
+        if r_split is None and getattr(self, "long_range", None) is not None:
+            r_split = self.long_range.r_split
+        params = to_engine_params(self.config, box, time_begin, r_split)
         if hasattr(params, "validate"):
             try:
                 params.validate()
@@ -272,14 +336,23 @@ class Simulation:
         """Write snapshot ``index`` of the current engine state; returns its path."""
         t0 = _time.perf_counter()
         cfg, eng = self.config, self.engine
+        cosmo, grav = cfg.Cosmology, cfg.Gravity
+        vfac = float(eng.time) ** -1.5 if cosmo.enabled else 1.0  # w -> GADGET v_pec/sqrt(a)
         parts = particles_from_engine(eng, cfg.Snapshots.fields, cfg.Hydro.gamma,
-                                      cfg.Snapshots.mean_molecular_weight, cfg.Units)
+                                      cfg.Snapshots.mean_molecular_weight, cfg.Units,
+                                      velocity_factor=vfac, gravity=grav.output_accelerations)
+        others = collisionless_from_engine(eng, vfac, grav.output_accelerations)
         header = {"Time": float(eng.time), "BoxSize": self._box if cfg.InitialConditions.periodic
                   else None, "Scheme": _scheme_name(cfg), "StepCount": int(eng.step_count)}
+        if cosmo.enabled:
+            header.update({"Redshift": 1.0 / float(eng.time) - 1.0, "Omega0": cosmo.Omega_m,
+                           "OmegaLambda": cosmo.Omega_L, "OmegaBaryon": cosmo.Omega_b,
+                           "HubbleParam": cosmo.h if cosmo.h_scaled_units else 1.0,
+                           "ComovingIntegrationOn": 1})
         if requested_time is not None:
             header["RequestedTime"] = float(requested_time)
         path = self._snapshot_path(index)
-        write_snapshot(path, parts, header, cfg, overwrite=self.restart)
+        write_snapshot(path, parts, header, cfg, overwrite=self.restart, collisionless=others)
         self.snapshots_written.append(path)
         self._io_seconds += _time.perf_counter() - t0
         log.debug("wrote %s at t = %g", path, eng.time)
@@ -292,6 +365,8 @@ class Simulation:
         meta = {"next_output": self._next_output, "e0": self._e0, "reason": reason,
                 "time": float(self.engine.time), "step": int(self.engine.step_count),
                 "box_size": self._box, "wall_seconds": self._wall_before + self._elapsed(),
+                "time_begin": getattr(self, "_t_begin", None),
+                "long_range": getattr(self, "_long_range_meta", None) if self.long_range else None,
                 "status": self._status}
         state = self.engine.get_state()
         if self.cooling is not None:
@@ -375,13 +450,14 @@ class Simulation:
             return {"status": "completed", "time": float(eng.time), "steps": 0,
                     "restart": self.restart_path, "snapshots": [], "summary": None}
         # Times within half a tick (or rounding) of an output time count as reaching it.
-        tol = max(0.5 * float(getattr(eng, "dt_tick", 0.0)),
-                  1e-12 * (ti.time_end - ti.time_begin))
+        t_begin = getattr(self, "_t_begin", ti.time_begin)
+        tol = max(0.5 * float(getattr(eng, "dt_tick", 0.0)) * (ti.time_end if cfg.Cosmology.enabled else 1.0),
+                  1e-12 * (ti.time_end - t_begin))
         stats_file, stats = self._open_csv("statistics.csv", STAT_COLUMNS)
         phases = list(eng.timings())
         timing_file, timings = self._open_csv(
             "timings.csv", ["step", "time", "dt", "n_active", "wall"] + phases + ["other", "io"])
-        progress = _Progress(ti.time_begin, ti.time_end, self.progress_stream)
+        progress = _Progress(t_begin, ti.time_end, self.progress_stream)
         totals = {k: 0.0 for k in phases + ["other", "io", "wall"]}
         restart_every = cfg.Restarts.every_wall_minutes * 60.0
         last_restart = _time.perf_counter()
@@ -398,11 +474,12 @@ class Simulation:
                 self._io_seconds = 0.0
                 w0 = _time.perf_counter()
                 ti_before = eng.ti_current
-                if self.cooling is None:
+                if self.cooling is None and self.long_range is None:
                     info = eng.step()
                 else:
-                    info = eng.step(self.cooling)
-                    self.cooling.after_step(eng)
+                    info = eng.step(self._hook)
+                    if self.cooling is not None:
+                        self.cooling.after_step(eng)
                 if eng.ti_current == ti_before:
                     # Guard against a silent endless loop if the timeline cannot advance.
                     raise RuntimeError(f"the engine made no progress at t = {eng.time!r} "
@@ -447,6 +524,13 @@ class Simulation:
         return {"status": status, "time": float(eng.time), "steps": steps_done,
                 "restart": restart_path, "snapshots": list(self.snapshots_written),
                 "summary": summary}
+
+    def _hook(self, engine) -> None:
+        """The step hook: long-range gravity first (it must be set at PM steps), then cooling."""
+        if self.long_range is not None:
+            self.long_range(engine)
+        if self.cooling is not None:
+            self.cooling(engine)
 
     def _final_written(self, times: list[float], tol: float) -> bool:
         end = self.config.TimeIntegration.time_end

@@ -12,7 +12,14 @@ from typing import Any, Sequence
 from pesph.config.loader import Config
 
 
-def engine_param_values(config: Config, box_size: Sequence[float] | None = None) -> dict[str, Any]:
+def gravitational_constant(units) -> float:
+    """G in the internal units (CODATA 2018 G, IAU nominal solar mass via the unit values)."""
+    G_cgs = 6.67430e-8
+    return G_cgs * units.UnitMass_in_g / (units.UnitLength_in_cm * units.UnitVelocity_in_cm_per_s**2)
+
+
+def engine_param_values(config: Config, box_size: Sequence[float] | None = None,
+                        time_begin: float | None = None, r_split: float | None = None) -> dict[str, Any]:
     """The EngineParams attribute values for ``config``, as a plain dict.
 
     Parameters
@@ -26,6 +33,14 @@ def engine_param_values(config: Config, box_size: Sequence[float] | None = None)
     hydro, kern, visc = config.Hydro, config.Kernel, config.Viscosity
     cond, ti, ic = config.Conduction, config.TimeIntegration, config.InitialConditions
     box = ic.box_size if ic.box_size is not None else box_size
+    grav, cosmo = config.Gravity, config.Cosmology
+    t_begin = ti.time_begin if time_begin is None else time_begin
+    if ti.dt_max is not None:
+        dt_max = ti.dt_max
+    elif cosmo.enabled:
+        dt_max = 0.025  # d ln a; GADGET-style MaxSizeTimestep (also the PM step)
+    else:
+        dt_max = ti.time_end - t_begin
     values = {
         "formulation": hydro.formulation,
         "gamma": hydro.gamma,
@@ -47,21 +62,39 @@ def engine_param_values(config: Config, box_size: Sequence[float] | None = None)
         "alpha_cond": cond.alpha_cond,
         "courant": ti.courant,
         "eta_acc": ti.eta_acc,
-        "dt_max": (ti.time_end - ti.time_begin) if ti.dt_max is None else ti.dt_max,
+        "dt_max": dt_max,
         "dt_min": ti.dt_min,
         "limiter": ti.limiter,
         "limiter_bins": ti.limiter_bins,
         "periodic": ic.periodic,
-        "time_begin": ti.time_begin,
+        "time_begin": t_begin,
         "time_end": ti.time_end,
         "leaf_size": config.Tree.leaf_size,
+        "gravity": grav.enabled,
+        "G": grav.G if grav.G is not None else gravitational_constant(config.Units),
+        "softening": [grav.softening_gas] + [grav.softening_dm] * 5,
+        "softening_max_physical": [math.inf if grav.max_physical_softening_gas is None
+                                   else grav.max_physical_softening_gas]
+                                  + [math.inf if grav.max_physical_softening_dm is None
+                                     else grav.max_physical_softening_dm] * 5,
+        "grav_theta": grav.opening_angle,
+        "grav_err_tol": grav.err_tol_force_acc,
+        "long_range": bool(grav.enabled and ic.periodic),
+        "r_split": 0.0 if r_split is None else float(r_split),
+        "r_cut_factor": grav.r_cut_factor,
+        "comoving": cosmo.enabled,
+        "omega_m": cosmo.Omega_m,
+        "omega_lambda": cosmo.Omega_L,
+        "omega_r": cosmo.Omega_r,
+        "hubble0": cosmo.hubble0_internal(config.Units),
     }
     if box is not None:
         values["box_size"] = [float(x) for x in box]
     return values
 
 
-def to_engine_params(config: Config, box_size: Sequence[float] | None = None):
+def to_engine_params(config: Config, box_size: Sequence[float] | None = None,
+                     time_begin: float | None = None, r_split: float | None = None):
     """Fill a ``pesph._engine.EngineParams`` from a resolved configuration.
 
     Parameters
@@ -85,7 +118,7 @@ def to_engine_params(config: Config, box_size: Sequence[float] | None = None):
     from pesph import _engine
 
     params = _engine.EngineParams()
-    for name, value in engine_param_values(config, box_size).items():
+    for name, value in engine_param_values(config, box_size, time_begin, r_split).items():
         if not hasattr(params, name):
             raise AttributeError(f"pesph._engine.EngineParams has no attribute {name!r} "
                                  "(docs/engine-api.md and the engine disagree)")

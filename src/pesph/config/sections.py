@@ -151,13 +151,15 @@ class Snapshots:
     time_first: float | None = param(None, "time of the first snapshot; null: time_begin")
     times: list[float] | None = param(None, "explicit list of output times (instead of "
                                             "delta_time)")
+    redshifts: list[float] | None = param(None, "cosmological runs: output redshifts (instead "
+                                                "of times; any order)", ge=0)
     fields: list[str] | None = param(None, "PartType0 datasets to write; null for all")
     mean_molecular_weight: float = param(0.588, "mu used for the Temperature field (0.588: "
                                                 "fully ionised primordial gas, X = 0.76)", gt=0)
 
     def _check(self):
-        if self.delta_time is not None and self.times is not None:
-            yield "times", "give either delta_time or times, not both"
+        if sum(x is not None for x in (self.delta_time, self.times, self.redshifts)) > 1:
+            yield "times", "give only one of delta_time, times and redshifts"
         if self.times is not None and sorted(self.times) != self.times:
             yield "times", "must be in increasing order"
 
@@ -186,6 +188,60 @@ class Tree:
 
 
 @dataclass
+class Gravity:
+    """Self-gravity: tree (isolated boxes) or TreePM (periodic boxes); docs/gravity.md."""
+
+    enabled: bool = param(False, "switch self-gravity on (needed for dark matter particles)")
+    G: float | None = param(None, "gravitational constant in internal units; null: from Units "
+                                  "(43007.1 for kpc, 1e10 Msun, km/s)", gt=0)
+    softening_gas: float = param(0.0, "Plummer-equivalent softening of gas (comoving in "
+                                      "cosmological runs; spline support 2.8x)", ge=0)
+    softening_dm: float = param(0.0, "Plummer-equivalent softening of dark matter (type 1) and "
+                                     "other collisionless types", ge=0)
+    max_physical_softening_gas: float | None = param(None, "cap on the physical gas softening "
+                                                           "(GADGET SofteningMaxPhys); null: none",
+                                                     gt=0)
+    max_physical_softening_dm: float | None = param(None, "cap on the physical dark-matter "
+                                                          "softening; null: none", gt=0)
+    opening_angle: float = param(0.7, "Barnes-Hut opening angle of the first force evaluation",
+                                 gt=0, lt=2)
+    err_tol_force_acc: float = param(0.0025, "GADGET relative opening criterion: open a node "
+                                             "if G M l^2/r^4 > tol |a_old|", gt=0)
+    pm_mesh: int | None = param(None, "PM mesh cells per side (periodic boxes); null: the power "
+                                      "of two >= 2 N^(1/3) of the most numerous type", ge=8)
+    r_split_cells: float = param(1.25, "TreePM split scale r_s in mesh cells (Springel 2005)",
+                                 gt=0)
+    r_cut_factor: float = param(4.5, "tree force cut at r_cut_factor * r_s", gt=0)
+    output_accelerations: bool = param(False, "write GravAcceleration and Potential to "
+                                              "snapshots")
+
+
+@dataclass
+class Cosmology:
+    """Comoving integration (GADGET conventions; docs/cosmology.md).
+
+    With ``enabled`` the times of TimeIntegration and Snapshots are scale factors, dt_max is a
+    step in ln a, lengths and masses are h-scaled (kpc/h, 1e10 Msun/h) unless h_scaled_units is
+    false, and IC/snapshot velocities follow GADGET's u = v_pec / sqrt(a).
+    """
+
+    enabled: bool = param(False, "integrate in comoving coordinates with the scale factor as "
+                                 "time")
+    Omega_m: float = param(0.30, "matter density parameter today", ge=0)
+    Omega_L: float = param(0.70, "cosmological-constant density parameter today")
+    Omega_b: float = param(0.045, "baryon density parameter (headers, cooling)", ge=0)
+    Omega_r: float = param(0.0, "radiation density parameter (0 as in GADGET-3)", ge=0)
+    h: float = param(0.7, "H0 / (100 km/s/Mpc)", gt=0)
+    h_scaled_units: bool = param(True, "lengths and masses in units / h (H0 = 0.1 internal)")
+
+    def hubble0_internal(self, units: "Units") -> float:
+        """H0 in internal time units (0.1 for kpc/h and km/s)."""
+        h_factor = 1.0 if self.h_scaled_units else self.h
+        # 100 km/s/Mpc in units of U_V / U_L
+        return 100.0 * h_factor * 1e5 / 3.085678e24 * units.UnitLength_in_cm / units.UnitVelocity_in_cm_per_s
+
+
+@dataclass
 class Runtime:
     """Execution settings."""
 
@@ -204,6 +260,8 @@ SECTIONS: dict[str, type] = {
     "Statistics": Statistics,
     "Restarts": Restarts,
     "Tree": Tree,
+    "Gravity": Gravity,
+    "Cosmology": Cosmology,
     "Runtime": Runtime,
 }
 """Registered sections by YAML name; other modules add theirs with ``register_section``."""

@@ -168,6 +168,11 @@ class CoolingHook:
         if model is None:
             model = CoolingModel(cooling.to_model_config())
         Z = cooling.metallicity if metallicity is None else metallicity
+        cosmo = config.sections.get("Cosmology")
+        if cosmo is not None and cosmo.enabled and cls is CoolingHook:
+            return ComovingCoolingHook(model, units.UnitLength_in_cm, units.UnitMass_in_g,
+                                       units.UnitVelocity_in_cm_per_s, metallicity=Z, ids=ids,
+                                       hubble_param=cosmo.h if cosmo.h_scaled_units else 1.0)
         return cls(model, units.UnitLength_in_cm, units.UnitMass_in_g,
                    units.UnitVelocity_in_cm_per_s, redshift=cooling.redshift, metallicity=Z,
                    ids=ids, scale_factor=1.0)
@@ -345,3 +350,93 @@ class CoolingHook:
             E_last[self._last[0]] = self._last[1]
             E = np.where(last[slot], E_last[slot], E)
         return -float(np.sum(E))
+
+
+class ComovingCoolingHook(CoolingHook):
+    """Cooling in comoving runs (issue 5 on top of issue 4's comoving engine).
+
+    Differences from :class:`CoolingHook` (which it otherwise follows):
+
+    * the redshift of the UV background and the CMB, and the scale factor converting comoving
+      to physical density (rho_phys = rho_c / a^3), follow the engine's scale factor
+      (``engine.time`` is a);
+    * the step that just ended is converted to physical seconds with the engine's exact
+      ``factor("time", ...)`` (int dt over the particle's step on the ln a timeline);
+    * the implicit update starts from the particle's synchronised entropy at the end of its step
+      (``engine.entropy``), not a mid-step value; ``radiated`` sums m (u_k - u_new) per call,
+      a diagnostic only (energy is not conserved in an expanding box anyway);
+    * h-scaled units: code density is h^2 (1e10 Msun/kpc^3) and the code time unit is
+      (kpc/(km/s))/h, so density_to_cgs and time_to_s take the factors of h.
+    """
+
+    def __init__(self, *args, hubble_param: float = 1.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.density_to_cgs *= hubble_param**2
+        self.time_to_s /= hubble_param
+
+    def start(self, engine) -> None:
+        ids = np.asarray(engine.ids, dtype=np.uint64)
+        self._ids = np.sort(ids)
+        self._last = None
+
+    def get_state(self) -> dict:
+        st = {"ids": self._ids, "radiated": np.float64(self.radiated), "calls": np.int64(self.calls)}
+        if self._Z_ids is not None:
+            st.update(Z_ids=self._Z_ids, Z=self._Z)
+        return st
+
+    def set_state(self, state: dict) -> None:
+        self._ids = np.asarray(state["ids"], dtype=np.uint64)
+        self.radiated = float(state["radiated"])
+        self.calls = int(state["calls"])
+        if "Z_ids" in state:
+            self._Z_ids = np.asarray(state["Z_ids"], dtype=np.uint64)
+            self._Z = np.asarray(state["Z"], dtype=float)
+        self._last = None
+
+    def __call__(self, engine) -> None:
+        if not hasattr(self, "_ids"):
+            self.start(engine)
+        self.calls += 1
+        self.last_radiated = 0.0
+        active = np.flatnonzero(np.asarray(engine.active) & (np.asarray(engine.type) == 0))
+        if active.size == 0:
+            return
+        a = float(engine.time)
+        self.scale_factor = a
+        self.redshift = 1.0 / a - 1.0
+        gm1 = float(engine.params.gamma) - 1.0
+        ti_now = float(engine.ti_current)
+        bins = np.asarray(engine.timebin)[active].astype(int)
+        dt = np.empty(active.size)  # physical duration of each particle's step, code units
+        for b in np.unique(bins):
+            dt[bins == b] = engine.factor("time", ti_now - 2.0**b, ti_now)
+        A = np.asarray(engine.entropy)[active]
+        rho_phys = np.asarray(engine.density)[active] / a**3
+        mass = np.asarray(engine.mass)[active]
+        e_per_A = rho_phys**gm1 / gm1
+        u_k = A * e_per_A
+        Z = self.metallicity_of(np.asarray(engine.ids)[active])
+        rho_cgs = rho_phys * self.density_to_cgs
+        u1 = self.model.update_energy(u_k * self.u_to_cgs, rho_cgs, dt * self.time_to_s,
+                                      self.redshift, Z) / self.u_to_cgs
+        u2 = self.model.update_energy(u_k * self.u_to_cgs, rho_cgs, 1.5 * dt * self.time_to_s,
+                                      self.redshift, Z) / self.u_to_cgs
+        r1 = (u1 - u_k) / dt
+        r2 = (u2 - u_k) / (1.5 * dt)
+        rate_u = np.where(np.abs(r2) < np.abs(r1), r2, r1)
+        engine.add_entropy_rate(active.astype(np.uint32), rate_u / e_per_A)  # per physical time
+        if self.model.config.cooling_timestep is not None:
+            dt_cool_s = self.model.cooling_timestep(u1 * self.u_to_cgs, rho_cgs, self.redshift, Z)
+            finite = np.isfinite(dt_cool_s) & (dt_cool_s > 0)
+            if np.any(finite):
+                engine.limit_timestep(active[finite].astype(np.uint32),
+                                      dt_cool_s[finite] / self.time_to_s)
+        self.last_radiated = float(np.sum(mass * (u_k - u1)))
+        self.radiated += self.last_radiated
+
+    def after_step(self, engine) -> None:
+        return None
+
+    def radiated_now(self, engine) -> float:
+        return self.radiated

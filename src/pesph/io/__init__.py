@@ -4,9 +4,9 @@ from pesph.io.fields import SNAPSHOT_FIELDS
 from pesph.io.ic import read_ic, write_ic
 from pesph.io.info import describe
 from pesph.io.restart import RestartData, latest_restart, read_restart, write_restart
-from pesph.io.snapshot import (particles_from_engine, read_units, temperature, write_snapshot,
+from pesph.io.snapshot import (collisionless_from_engine, particles_from_engine, read_units, temperature, write_snapshot,
                                yt_unit_base)
 
 __all__ = ["SNAPSHOT_FIELDS", "RestartData", "describe", "latest_restart",
-           "particles_from_engine", "read_ic", "read_restart", "read_units", "temperature",
+           "collisionless_from_engine", "particles_from_engine", "read_ic", "read_restart", "read_units", "temperature",
            "write_ic", "write_restart", "write_snapshot", "yt_unit_base"]

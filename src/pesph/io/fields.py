@@ -74,10 +74,18 @@ SNAPSHOT_FIELDS: dict[str, FieldSpec] = {
     "TimeBin": FieldSpec("timebin", description="Time bin of the particle's step"),
     "NeighbourNumber": FieldSpec("n_eff", description="Effective neighbour number"),
     "SignalVelocity": FieldSpec("v_sig", L=1, t=-1, description="Maximal signal velocity"),
+    "GravAcceleration": FieldSpec(None, L=1, t=-2, description="Gravitational acceleration "
+                                  "-grad phi (tree + PM; comoving -grad_x phi_c in cosmological runs)"),
+    "Potential": FieldSpec(None, L=2, t=-2, description="Gravitational potential per unit mass "
+                           "(tree part; comoving phi_c in cosmological runs)"),
     "Temperature": FieldSpec(None, T=1, description="Temperature (gamma - 1) u mu m_p / k_B "
                                                     "for the run's mean molecular weight"),
 }
 """Every dataset a snapshot may hold, in writing order."""
+
+#: Datasets of collisionless particle types (PartType1-5).
+COLLISIONLESS_FIELDS = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "GravAcceleration",
+                        "Potential")
 
 
 def entropy_spec(gamma: float) -> FieldSpec:

@@ -90,9 +90,40 @@ def _header_box(path: Path, f: h5py.File) -> list[float] | None:
     return [float(b) for b in box] if np.all(box > 0) else None
 
 
+def _read_group(path: Path, f: h5py.File, ptype: int) -> dict[str, Any]:
+    """Datasets of PartType<ptype> (gas reads InternalEnergy and SmoothingLength too)."""
+    name = f"PartType{ptype}"
+    grp = f[name]
+    gas = ptype == 0
+    pos = _read(path, grp, "Coordinates", (3,), None)
+    n = len(pos)
+    if "ParticleIDs" in grp:
+        ids_raw = _read(path, grp, "ParticleIDs", (), n)
+        if not np.issubdtype(ids_raw.dtype, np.integer):
+            raise InputError(f"{path}: {name}/ParticleIDs must be integers, not {ids_raw.dtype}")
+        if np.any(ids_raw < 0):
+            raise InputError(f"{path}: {name}/ParticleIDs has negative values")
+        ids = ids_raw.astype(np.uint64)
+    else:
+        ids = None
+    vel = _read(path, grp, "Velocities", (3,), n)
+    if "Masses" in grp:
+        mass = _read(path, grp, "Masses", (), n)
+    else:
+        table = f["Header"].attrs.get("MassTable") if "Header" in f else None
+        if table is None or len(table) <= ptype or not table[ptype] > 0:
+            raise InputError(f"{path}: missing dataset {name}/Masses and "
+                             f"Header/MassTable[{ptype}] is not > 0")
+        mass = np.full(n, float(table[ptype]))
+    u = _read(path, grp, "InternalEnergy", (), n) if gas else np.zeros(n)
+    h = _read(path, grp, "SmoothingLength", (), n) if gas and "SmoothingLength" in grp else None
+    return {"pos": pos.astype(np.float64), "vel": vel, "mass": mass, "u": u, "h": h, "ids": ids, "n": n}
+
+
 def read_ic(path: str | os.PathLike, periodic: bool = False,
-            box_size: Sequence[float] | float | None = None) -> dict[str, Any]:
-    """Read and validate a gas initial-condition file.
+            box_size: Sequence[float] | float | None = None,
+            collisionless: bool = False) -> dict[str, Any]:
+    """Read and validate an initial-condition file.
 
     Parameters
     ----------
@@ -103,13 +134,17 @@ def read_ic(path: str | os.PathLike, periodic: bool = False,
         (coordinates equal to L are wrapped to 0, as rounding in IC generators produces them).
     box_size
         Box edge lengths (scalar or 3 values); None: ``Header/BoxSize``.
+    collisionless
+        Also read PartType1-5 (dark matter, ...; runs with gravity). Otherwise they are ignored
+        with a warning and gas is required.
 
     Returns
     -------
     dict
-        ``pos`` (N, 3) float64, ``vel`` (N, 3), ``mass`` (N), ``u`` (N), ``h`` (N; zeros when the
-        file has no SmoothingLength), ``ids`` (N) uint64, ``box_size`` (list of 3 or None),
-        ``time`` (Header/Time or 0), ``has_h`` (bool).
+        ``pos`` (N, 3) float64, ``vel`` (N, 3), ``mass`` (N), ``u`` (N; 0 for non-gas), ``h`` (N;
+        zeros where the file has no SmoothingLength), ``ids`` (N) uint64, ``types`` (N) uint8
+        (gas first, then types 1-5), ``box_size`` (list of 3 or None), ``time`` (Header/Time or
+        0), ``redshift`` (Header/Redshift or None), ``has_h`` (bool), ``n_gas``.
 
     Raises
     ------
@@ -117,9 +152,8 @@ def read_ic(path: str | os.PathLike, periodic: bool = False,
         On any missing, malformed or unphysical input.
     """
     path = Path(path)
+    groups = {}
     with _open_hdf5(path, "initial-condition") as f:
-        if "PartType0" not in f:
-            raise InputError(f"{path}: missing group PartType0 (no gas particles)")
         hdr = f["Header"].attrs if "Header" in f else {}
         if int(np.asarray(hdr.get("NumFilesPerSnapshot", 1)).reshape(-1)[0]) > 1:
             raise InputError(f"{path}: Header/NumFilesPerSnapshot > 1: multi-file initial "
@@ -128,50 +162,53 @@ def read_ic(path: str | os.PathLike, periodic: bool = False,
             # GADGET then stores the entropic function in InternalEnergy: refuse, not misread.
             raise InputError(f"{path}: Header/Flag_Entropy_ICs is set (InternalEnergy holds "
                              "entropy); give specific internal energy instead")
-        gas = f["PartType0"]
-        for other in sorted(k for k in f if k.startswith("PartType") and k != "PartType0"):
-            log.warning("%s: ignoring %s (the engine handles gas only)", path, other)
-        pos = _read(path, gas, "Coordinates", (3,), None)
-        n = len(pos)
-        if n == 0:
+        present = sorted(int(k[len("PartType"):]) for k in f
+                         if k.startswith("PartType") and k[len("PartType"):].isdigit())
+        if not collisionless:
+            if 0 not in present:
+                raise InputError(f"{path}: missing group PartType0 (no gas particles)")
+            for other in present:
+                if other != 0:
+                    log.warning("%s: ignoring PartType%d (collisionless particles need "
+                                "Gravity.enabled)", path, other)
+            present = [0]
+        for t in present:
+            if t > 5:
+                raise InputError(f"{path}: PartType{t} is not a GADGET particle type (0-5)")
+            groups[t] = _read_group(path, f, t)
+        if 0 in groups and groups[0]["n"] == 0 and not collisionless:
             raise InputError(f"{path}: PartType0 holds zero gas particles")
-        if "ParticleIDs" in gas:
-            ids_raw = _read(path, gas, "ParticleIDs", (), n)
-            if not np.issubdtype(ids_raw.dtype, np.integer):
-                raise InputError(f"{path}: PartType0/ParticleIDs must be integers, not "
-                                 f"{ids_raw.dtype}")
-            if np.any(ids_raw < 0):
-                raise InputError(f"{path}: PartType0/ParticleIDs has negative values")
-            ids = ids_raw.astype(np.uint64)
-        else:
-            ids = np.arange(1, n + 1, dtype=np.uint64)
-        vel = _read(path, gas, "Velocities", (3,), n)
-        u = _read(path, gas, "InternalEnergy", (), n)
-        if "Masses" in gas:
-            mass = _read(path, gas, "Masses", (), n)
-        else:
-            table = f["Header"].attrs.get("MassTable") if "Header" in f else None
-            if table is None or len(table) < 1 or not table[0] > 0:
-                raise InputError(f"{path}: missing dataset PartType0/Masses and "
-                                 "Header/MassTable[0] is not > 0")
-            mass = np.full(n, float(table[0]))
-        h = _read(path, gas, "SmoothingLength", (), n) if "SmoothingLength" in gas else None
+        if not groups or sum(g["n"] for g in groups.values()) == 0:
+            raise InputError(f"{path}: no particles (PartType0{'-5' if collisionless else ''} empty or missing)")
         header_box = _header_box(path, f)
         time = float(f["Header"].attrs.get("Time", 0.0)) if "Header" in f else 0.0
+        redshift = float(f["Header"].attrs["Redshift"]) if "Header" in f and "Redshift" in f["Header"].attrs else None
 
-    pos = pos.astype(np.float64)
-    for where, data in (("PartType0/Coordinates", pos), ("PartType0/Velocities", vel),
-                        ("PartType0/Masses", mass), ("PartType0/InternalEnergy", u)):
-        _check_finite(path, where, data, ids)
-    _check_positive(path, "PartType0/Masses", mass, ids)
-    _check_positive(path, "PartType0/InternalEnergy", u, ids)
-    if h is not None:
-        _check_finite(path, "PartType0/SmoothingLength", h, ids)
-        _check_positive(path, "PartType0/SmoothingLength", h, ids)
+    next_id = 1
+    for t, g in groups.items():
+        if g["ids"] is None:
+            g["ids"] = np.arange(next_id, next_id + g["n"], dtype=np.uint64)
+        next_id = max(next_id, int(g["ids"].max()) + 1 if g["n"] else next_id)
+        where = f"PartType{t}"
+        for name, data in (("Coordinates", g["pos"]), ("Velocities", g["vel"]), ("Masses", g["mass"])):
+            _check_finite(path, f"{where}/{name}", data, g["ids"])
+        _check_positive(path, f"{where}/Masses", g["mass"], g["ids"])
+        if t == 0:
+            _check_finite(path, f"{where}/InternalEnergy", g["u"], g["ids"])
+            _check_positive(path, f"{where}/InternalEnergy", g["u"], g["ids"])
+            if g["h"] is not None:
+                _check_finite(path, f"{where}/SmoothingLength", g["h"], g["ids"])
+                _check_positive(path, f"{where}/SmoothingLength", g["h"], g["ids"])
+    cat = lambda key: np.concatenate([groups[t][key] for t in groups])  # noqa: E731
+    pos, vel, mass, u, ids = cat("pos"), cat("vel"), cat("mass"), cat("u"), cat("ids")
+    types = np.concatenate([np.full(groups[t]["n"], t, dtype=np.uint8) for t in groups])
+    h = np.concatenate([groups[t]["h"] if groups[t]["h"] is not None else np.zeros(groups[t]["n"])
+                        for t in groups])
+    n = len(pos)
     uniq, counts = np.unique(ids, return_counts=True)
     if len(uniq) != n:
         dup = uniq[counts > 1][0]
-        raise InputError(f"{path}: PartType0/ParticleIDs are not unique (ID {dup} appears "
+        raise InputError(f"{path}: ParticleIDs are not unique (ID {dup} appears "
                          f"{counts[counts > 1][0]} times)")
 
     box = None
@@ -188,18 +225,21 @@ def read_ic(path: str | os.PathLike, periodic: bool = False,
         bad = (pos < 0) | (pos >= L)
         if bad.any():
             i = _first_bad(bad)
-            raise InputError(f"{path}: particle index {i} (ID {ids[i]}) at {pos[i].tolist()} "
-                             f"lies outside the periodic box [0, {box})")
+            raise InputError(f"{path}: particle index {i} (PartType{types[i]}, ID {ids[i]}) at "
+                             f"{pos[i].tolist()} lies outside the periodic box [0, {box})")
     return {
         "pos": np.ascontiguousarray(pos, dtype=np.float64),
         "vel": np.ascontiguousarray(vel, dtype=np.float64),
         "mass": np.ascontiguousarray(mass, dtype=np.float64),
         "u": np.ascontiguousarray(u, dtype=np.float64),
-        "h": np.zeros(n) if h is None else np.ascontiguousarray(h, dtype=np.float64),
+        "h": np.ascontiguousarray(h, dtype=np.float64),
         "ids": ids,
+        "types": types,
+        "n_gas": int(np.sum(types == 0)),
         "box_size": box,
         "time": time,
-        "has_h": h is not None,
+        "redshift": redshift,
+        "has_h": bool(0 in groups and groups[0]["h"] is not None),
     }
 
 

@@ -67,8 +67,9 @@ def temperature(u: np.ndarray, gamma: float, mu: float, units: Units) -> np.ndar
 
 
 def particles_from_engine(engine, fields: list[str] | None, gamma: float, mu: float,
-                          units: Units) -> dict[str, np.ndarray]:
-    """Copy the engine's particle arrays into a ``{dataset name: array}`` dict.
+                          units: Units, velocity_factor: float = 1.0,
+                          gravity: bool = False) -> dict[str, np.ndarray]:
+    """Copy the engine's gas arrays into a ``{dataset name: array}`` dict.
 
     Particles are sorted by ID so that snapshots do not depend on the engine's tree order.
 
@@ -77,19 +78,27 @@ def particles_from_engine(engine, fields: list[str] | None, gamma: float, mu: fl
     engine
         ``pesph._engine.Engine``.
     fields
-        Dataset names (keys of :data:`SNAPSHOT_FIELDS`); None for all. Coordinates,
-        Velocities, Masses, ParticleIDs and InternalEnergy are always written because readers
-        need them.
+        Dataset names (keys of :data:`SNAPSHOT_FIELDS`); None for all (GravAcceleration and
+        Potential only when ``gravity``). Coordinates, Velocities, Masses, ParticleIDs and
+        InternalEnergy are always written because readers need them.
     gamma, mu
         Adiabatic index and mean molecular weight (for Temperature).
     units
         Internal units (for Temperature).
+    velocity_factor
+        Multiplies the engine velocities (cosmological runs: a^-3/2, from w = a^2 dx/dt to
+        GADGET's file convention v_pec / sqrt(a)).
     """
     names = list(SNAPSHOT_FIELDS) if fields is None else list(fields)
+    if fields is None and not gravity:
+        names = [n for n in names if n not in ("GravAcceleration", "Potential")]
     for required in ("InternalEnergy", "ParticleIDs", "Masses", "Velocities", "Coordinates"):
         if required not in names:
             names.insert(0, required)
-    order = np.argsort(np.asarray(engine.ids), kind="stable")
+    gas = np.asarray(engine.type) == 0
+    ids = np.asarray(engine.ids)
+    sel = np.flatnonzero(gas)
+    sel = sel[np.argsort(ids[sel], kind="stable")]
     out: dict[str, np.ndarray] = {}
     for name in SNAPSHOT_FIELDS:
         if name not in names:
@@ -97,9 +106,34 @@ def particles_from_engine(engine, fields: list[str] | None, gamma: float, mu: fl
         spec = SNAPSHOT_FIELDS[name]
         if spec.source is None:
             continue
-        out[name] = np.array(getattr(engine, spec.source))[order]
+        out[name] = np.array(getattr(engine, spec.source))[sel]
+    out["Velocities"] = out["Velocities"] * velocity_factor
+    _gravity_fields(engine, names, sel, out)
     if "Temperature" in names:
         out["Temperature"] = temperature(out["InternalEnergy"], gamma, mu, units)
+    return out
+
+
+def _gravity_fields(engine, names, sel, out) -> None:
+    if "GravAcceleration" in names:
+        out["GravAcceleration"] = (np.asarray(engine.grav_acc) + np.asarray(engine.pm_acc))[sel]
+    if "Potential" in names:
+        out["Potential"] = np.asarray(engine.potential)[sel]
+
+
+def collisionless_from_engine(engine, velocity_factor: float = 1.0,
+                              gravity_fields: bool = False) -> dict[int, dict[str, np.ndarray]]:
+    """Datasets of every collisionless type in the engine ({type: {name: array}}, sorted by ID)."""
+    types = np.asarray(engine.type)
+    ids = np.asarray(engine.ids)
+    out = {}
+    for t in sorted(set(np.unique(types).tolist()) - {0}):
+        sel = np.flatnonzero(types == t)
+        sel = sel[np.argsort(ids[sel], kind="stable")]
+        d = {"Coordinates": np.asarray(engine.pos)[sel], "Velocities": np.asarray(engine.vel)[sel] * velocity_factor,
+             "Masses": np.asarray(engine.mass)[sel], "ParticleIDs": ids[sel]}
+        _gravity_fields(engine, ["GravAcceleration", "Potential"] if gravity_fields else [], sel, d)
+        out[int(t)] = d
     return out
 
 
@@ -152,7 +186,8 @@ def _box_attr(box_size) -> Any:
 def write_snapshot(path: str | os.PathLike, particles: Mapping[str, np.ndarray],
                    header: Mapping[str, Any] | None = None,
                    config: Config | Mapping | None = None, units: Units | None = None,
-                   overwrite: bool = False, gamma: float | None = None) -> None:
+                   overwrite: bool = False, gamma: float | None = None,
+                   collisionless: Mapping[int, Mapping[str, np.ndarray]] | None = None) -> None:
     """Write one snapshot file atomically.
 
     Parameters
@@ -174,6 +209,9 @@ def write_snapshot(path: str | os.PathLike, particles: Mapping[str, np.ndarray],
         Replace an existing file (otherwise :class:`~pesph.errors.OutputExistsError`).
     gamma
         Adiabatic index for the units of Entropy and Pressure; default from ``config`` or 5/3.
+    collisionless
+        Datasets of other particle types, ``{type: {name: array}}`` (e.g. from
+        :func:`collisionless_from_engine`), written as PartType<type>.
     """
     cfg_dict = None
     cfg_text = None
@@ -203,6 +241,11 @@ def write_snapshot(path: str | os.PathLike, particles: Mapping[str, np.ndarray],
     hdr["BoxSize"] = _box_attr(hdr.get("BoxSize"))
     counts = np.zeros(6, dtype=np.uint64)
     counts[0] = n
+    collisionless = dict(collisionless or {})
+    for t, d in collisionless.items():
+        if not 1 <= int(t) <= 5:
+            raise ValueError(f"write_snapshot: particle type {t} is not in 1-5")
+        counts[int(t)] = len(d["Coordinates"])
     hdr["NumPart_ThisFile"] = counts.astype(np.int64)
     hdr["NumPart_Total"] = (counts & 0xFFFFFFFF).astype(np.uint32)
     hdr["NumPart_Total_HighWord"] = (counts >> 32).astype(np.uint32)
@@ -234,6 +277,12 @@ def write_snapshot(path: str | os.PathLike, particles: Mapping[str, np.ndarray],
                 ds = gas.create_dataset(name, data=np.asarray(particles[name]))
                 for key, value in _unit_attrs(spec_for(name, gamma), units, gamma).items():
                     ds.attrs[key] = value
+            for t, d in sorted(collisionless.items()):
+                grp = f.create_group(f"PartType{int(t)}")
+                for name, arr in d.items():
+                    ds = grp.create_dataset(name, data=np.asarray(arr))
+                    for key, value in _unit_attrs(spec_for(name, gamma), units, gamma).items():
+                        ds.attrs[key] = value
 
 
 def _write_units_group(f: h5py.File, units: Units) -> None:
