@@ -24,6 +24,8 @@ nanobind_add_module(_engine NB_STATIC
   cpp/src/density.cpp
   cpp/src/force.cpp
   cpp/src/timestep.cpp
+  cpp/src/gravity.cpp
+  cpp/src/bindings_gravity.cpp
 )
 target_include_directories(_engine PRIVATE cpp/include)
 target_link_libraries(_engine PRIVATE OpenMP::OpenMP_CXX)

@@ -15,6 +15,8 @@
 #include "pesph/engine.hpp"
 
 namespace nb = nanobind;
+
+void bind_gravity(nb::module_& m);  // cpp/src/bindings_gravity.cpp
 using namespace nb::literals;
 using pesph::Engine;
 using pesph::EngineParams;
@@ -90,6 +92,7 @@ std::unique_ptr<Engine> make_engine(const EngineParams& prm, nb::handle pos, nb:
 
 NB_MODULE(_engine, m) {
   m.doc() = "pesph C++ engine: DESPH/PESPH SPH with individual time-steps (see docs/engine-api.md)";
+  bind_gravity(m);
 
   nb::class_<EngineParams>(m, "EngineParams")
       .def(nb::init<>())

@@ -20,7 +20,8 @@ struct GravityParams {
   double r_split = 0.0;      ///< TreePM split scale r_s (comoving length); 0 = no split (isolated)
   double r_cut_factor = 4.5; ///< nodes/particles beyond r_cut_factor * r_split are ignored
   bool periodic = false;     ///< minimum image (only meaningful with r_split > 0, r_cut < L/2)
-  std::array<double, 3> box{1, 1, 1};
+  std::array<double, 3> box{1, 1, 1};  ///< periodic box (the walk uses the tree's periodic/box, set by Tree::build)
+  int max_order = 2;         ///< multipole order of node interactions: 2 = quadrupole, 0 or 1 = monopole
 };
 
 /// Multipole moments of one tree node, about its centre of mass.

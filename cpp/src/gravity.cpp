@@ -1,0 +1,323 @@
+// Tree gravity: node moments and the per-particle tree walk (see gravity.hpp and docs/gravity.md).
+//
+// Frames and units: positions, softenings, r_split and the box are lengths in the caller's frame
+// (comoving in cosmological runs); G, masses and the returned accelerations/potentials are in the
+// caller's units (acc = G M / length^2, pot = G M / length). No a-factors are applied here.
+//
+// References
+//  - Barnes J., Hut P., 1986, Nature 324, 446: hierarchical tree, geometric opening l / r > theta.
+//  - Springel V., 2005, MNRAS 364, 1105 (GADGET-2): spline softening (sec. 2.1, eq. 4; Plummer-
+//    equivalent eps with support h = 2.8 eps), TreePM split (sec. 2.2, eqs. 19-21), relative opening
+//    criterion G M l^2 / r^4 > alpha |a_old| (sec. 3.1, eq. 18), with the extra rule that a node is
+//    always opened when the particle lies within 0.6 l of the node's centre in every dimension.
+//  - Multipoles to quadrupole order about the centre of mass (Hernquist 1987, ApJS 64, 715), written
+//    for a generic radial Green's function g(r) so that the same code serves 1/r and erfc(r/2r_s)/r.
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "pesph/gravity.hpp"
+
+namespace pesph {
+
+namespace {
+
+constexpr double kSplineSupport = 2.8;  ///< h = 2.8 eps (Springel 2005 sec. 2.1)
+constexpr double kInvSqrtPi = 0.56418958354775628695;
+
+/// Radial Green's function g(r) and its reduced derivatives g1 = g'/r, g2 = g1'/r, g3 = g2'/r.
+/// Isolated: g = 1/r. Split (TreePM short range, Springel 2005 eq. 21 in potential form):
+/// g = erfc(u)/r with u = r / (2 r_s). With S(u) = erfc(u) + (2u/sqrt(pi)) exp(-u^2) (the force factor
+/// of eq. 21) and E = exp(-u^2):
+///   g1 = -S / r^3,  g2 = [3 S + (4/sqrt(pi)) u^3 E] / r^5,
+///   g3 = -[15 S + (1/sqrt(pi)) (20 u^3 + 8 u^5) E] / r^7,
+/// which reduce to -1/r^3, 3/r^5, -15/r^7 for r_s -> infinity (derived by hand; checked against
+/// finite differences, and through the tree-vs-direct tests).
+struct Green {
+  double g, g1, g2, g3;
+};
+
+inline Green green_newton(double r2) {
+  const double rinv = 1.0 / std::sqrt(r2), rinv2 = rinv * rinv;
+  const double rinv3 = rinv * rinv2;
+  return {rinv, -rinv3, 3.0 * rinv3 * rinv2, -15.0 * rinv3 * rinv2 * rinv2};
+}
+
+inline Green green_split(double r2, double inv_2rs) {
+  const double r = std::sqrt(r2), rinv = 1.0 / r, rinv2 = rinv * rinv;
+  const double u = r * inv_2rs, u2 = u * u, u3 = u2 * u;
+  const double E = std::exp(-u2), ec = std::erfc(u);
+  const double S = ec + 2.0 * kInvSqrtPi * u * E;
+  const double rinv3 = rinv * rinv2, rinv5 = rinv3 * rinv2;
+  return {ec * rinv, -S * rinv3, (3.0 * S + 4.0 * kInvSqrtPi * u3 * E) * rinv5,
+          -(15.0 * S + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E) * rinv5 * rinv2};
+}
+
+/// Pair interaction of a target with one source particle of mass m at separation dx = x_i - x_j,
+/// r2 = |dx|^2, softening support h = 2.8 max(eps_i, eps_j). Returns fac and phi such that
+/// a_i += -fac * dx and pot_i += phi.
+///
+/// Softening: GADGET-2 cubic-spline kernel (Springel 2005 eq. 4; Springel, Yoshida & White 2001 eq. 6),
+/// exactly Newtonian for r >= h, potential -G m / eps at r = 0 (Plummer-equivalent eps). With u = r/h:
+///   phi = (G m / h) W2(u),
+///   W2 = 16/3 u^2 - 48/5 u^4 + 32/5 u^5 - 14/5                         (0 <= u < 1/2)
+///      = 1/(15u) + 32/3 u^2 - 16 u^3 + 48/5 u^4 - 32/15 u^5 - 16/5     (1/2 <= u < 1)
+///   fac = (G m / h^3) W2'(u)/u,
+///   W2'/u = 32/3 - 192/5 u^2 + 32 u^3                                   (0 <= u < 1/2)
+///         = 64/3 - 48 u + 192/5 u^2 - 32/3 u^3 - 1/(15 u^3)             (1/2 <= u < 1).
+/// Split: the softened force is multiplied by S(r) = erfc(u_s) + (2 u_s/sqrt(pi)) exp(-u_s^2) and the
+/// softened potential by erfc(u_s), u_s = r / (2 r_s) (Springel 2005 eqs. 20-21). This is exact for
+/// r >= h; inside h it is the GADGET-2 approximation (the exact split of the softened kernel would
+/// convolve the spline with the Gaussian); the relative difference is O((h / r_s)^2), small for the
+/// usual h << r_s.
+struct PairResult {
+  double fac, phi;
+};
+
+inline PairResult pair_interaction(double r2, double m, double h, bool split, double inv_2rs) {
+  double fac, phi;
+  if (r2 >= h * h) {
+    const double rinv = 1.0 / std::sqrt(r2);
+    fac = m * rinv * rinv * rinv;
+    phi = -m * rinv;
+  } else {
+    const double hinv = 1.0 / h, r = std::sqrt(r2), u = r * hinv;
+    const double hinv3 = hinv * hinv * hinv;
+    if (u < 0.5) {
+      const double u2 = u * u;
+      fac = m * hinv3 * (32.0 / 3.0 + u2 * (32.0 * u - 192.0 / 5.0));
+      phi = m * hinv * (-14.0 / 5.0 + u2 * (16.0 / 3.0 + u2 * (-48.0 / 5.0 + 32.0 / 5.0 * u)));
+    } else {
+      const double u2 = u * u, u3 = u2 * u;
+      fac = m * hinv3 * (64.0 / 3.0 - 48.0 * u + 192.0 / 5.0 * u2 - 32.0 / 3.0 * u3 - 1.0 / (15.0 * u3));
+      phi = m * hinv *
+            (1.0 / (15.0 * u) - 16.0 / 5.0 + u2 * (32.0 / 3.0 + u * (-16.0 + u * (48.0 / 5.0 - 32.0 / 15.0 * u))));
+    }
+  }
+  if (split) {
+    const double us = std::sqrt(r2) * inv_2rs, ec = std::erfc(us);
+    fac *= ec + 2.0 * kInvSqrtPi * us * std::exp(-us * us);
+    phi *= ec;
+  }
+  return {fac, phi};
+}
+
+}  // namespace
+
+void compute_moments(const Tree& tree, const double* pos, const double* mass, const double* eps,
+                     std::vector<NodeMoments>& moments) {
+  const std::size_t nn = tree.nodes.size();
+  moments.assign(nn, NodeMoments{});
+  // Leaves from their particles (independent: threaded), then internal nodes in one reverse sweep
+  // (children have larger indices than their parents, so it is bottom-up).
+  const std::int64_t nleaf = std::int64_t(tree.leaves.size());
+#pragma omp parallel for schedule(static)
+  for (std::int64_t li = 0; li < nleaf; ++li) {
+    const std::int32_t k = tree.leaves[std::size_t(li)];
+    const TreeNode& nd = tree.nodes[std::size_t(k)];
+    NodeMoments& mo = moments[std::size_t(k)];
+    double M = 0.0, c[3] = {0, 0, 0}, em = 0.0;
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) {
+      M += mass[i];
+      for (int d = 0; d < 3; ++d) c[d] += mass[i] * pos[3 * i + d];
+      em = std::max(em, eps[i]);
+    }
+    if (M > 0.0) {
+      for (int d = 0; d < 3; ++d) c[d] /= M;
+    } else {  // massless node: contributes nothing; any point inside the box will do
+      for (int d = 0; d < 3; ++d) c[d] = 0.5 * (nd.lo[d] + nd.hi[d]);
+    }
+    double q[6] = {0, 0, 0, 0, 0, 0};
+    for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i) {
+      const double dx = pos[3 * i] - c[0], dy = pos[3 * i + 1] - c[1], dz = pos[3 * i + 2] - c[2];
+      const double m = mass[i];
+      q[0] += m * dx * dx; q[1] += m * dx * dy; q[2] += m * dx * dz;
+      q[3] += m * dy * dy; q[4] += m * dy * dz; q[5] += m * dz * dz;
+    }
+    mo.mass = M;
+    for (int d = 0; d < 3; ++d) mo.com[d] = c[d];
+    for (int a = 0; a < 6; ++a) mo.quad[a] = q[a];
+    mo.eps_max = em;
+  }
+  for (std::size_t k = nn; k-- > 0;) {
+    const TreeNode& nd = tree.nodes[k];
+    NodeMoments& mo = moments[k];
+    mo.size = std::max({nd.hi[0] - nd.lo[0], nd.hi[1] - nd.lo[1], nd.hi[2] - nd.lo[2]});
+    if (nd.n_children == 0) continue;
+    double M = 0.0, c[3] = {0, 0, 0}, em = 0.0;
+    for (int ch = 0; ch < nd.n_children; ++ch) {
+      const NodeMoments& cm = moments[std::size_t(nd.child_first + ch)];
+      M += cm.mass;
+      for (int d = 0; d < 3; ++d) c[d] += cm.mass * cm.com[d];
+      em = std::max(em, cm.eps_max);
+    }
+    if (M > 0.0) {
+      for (int d = 0; d < 3; ++d) c[d] /= M;
+    } else {
+      for (int d = 0; d < 3; ++d) c[d] = 0.5 * (nd.lo[d] + nd.hi[d]);
+    }
+    // Parallel-axis theorem: I = sum_c [I_c + M_c (com_c - com)(com_c - com)].
+    double q[6] = {0, 0, 0, 0, 0, 0};
+    for (int ch = 0; ch < nd.n_children; ++ch) {
+      const NodeMoments& cm = moments[std::size_t(nd.child_first + ch)];
+      const double dx = cm.com[0] - c[0], dy = cm.com[1] - c[1], dz = cm.com[2] - c[2], m = cm.mass;
+      q[0] += cm.quad[0] + m * dx * dx; q[1] += cm.quad[1] + m * dx * dy;
+      q[2] += cm.quad[2] + m * dx * dz; q[3] += cm.quad[3] + m * dy * dy;
+      q[4] += cm.quad[4] + m * dy * dz; q[5] += cm.quad[5] + m * dz * dz;
+    }
+    mo.mass = M;
+    for (int d = 0; d < 3; ++d) mo.com[d] = c[d];
+    for (int a = 0; a < 6; ++a) mo.quad[a] = q[a];
+    mo.eps_max = em;
+  }
+}
+
+std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
+                         const double* mass, const double* eps, const std::uint8_t* active,
+                         const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
+  if (tree.nodes.empty()) return 0;
+  if (moments.size() != tree.nodes.size())
+    throw std::invalid_argument("tree_gravity: moments do not match the tree (call compute_moments)");
+  const bool split = gp.r_split > 0.0;
+  // Images follow gp.periodic / gp.box (normally equal to the tree's own settings).
+  const bool periodic = gp.periodic;
+  const double inv_2rs = split ? 0.5 / gp.r_split : 0.0;
+  const double r_cut = split ? gp.r_cut_factor * gp.r_split : 0.0;
+  const double r_cut2 = r_cut * r_cut;
+  if (periodic && split) {
+    const double Lmin = std::min({gp.box[0], gp.box[1], gp.box[2]});
+    if (!(r_cut < 0.5 * Lmin))
+      throw std::invalid_argument("tree_gravity: periodic short-range force needs r_cut_factor * r_split "
+                                  "< half the box (nearest image only)");
+  }
+  if (!(gp.theta > 0.0)) throw std::invalid_argument("tree_gravity: theta must be > 0");
+  const double theta2 = gp.theta * gp.theta;
+  const double G = gp.G, alpha = gp.err_tol;
+  const bool quad = gp.max_order >= 2;
+  MinImage mi;
+  mi.on = periodic;
+  for (int k = 0; k < 3; ++k) { mi.L[k] = gp.box[k]; mi.half[k] = 0.5 * gp.box[k]; }
+  const double halfL[3] = {mi.half[0], mi.half[1], mi.half[2]};
+  // Squared distance from a point to a node's tight box, minimum image under gp's box.
+  auto point_dist2 = [&](const double* x, const TreeNode& b) {
+    double s = 0.0;
+    for (int q = 0; q < 3; ++q) {
+      double d = std::abs(x[q] - 0.5 * (b.lo[q] + b.hi[q]));
+      if (periodic && d > halfL[q]) d = gp.box[q] - d;
+      d -= 0.5 * (b.hi[q] - b.lo[q]);
+      if (d > 0.0) s += d * d;
+    }
+    return s;
+  };
+  const std::int64_t n = std::int64_t(tree.nodes[0].count);
+  const TreeNode* nodes = tree.nodes.data();
+  const NodeMoments* mom = moments.data();
+  std::size_t total = 0;
+
+#pragma omp parallel for schedule(dynamic, 64) reduction(+ : total)
+  for (std::int64_t ii = 0; ii < n; ++ii) {
+    const std::size_t i = std::size_t(ii);
+    if (active && !active[i]) continue;
+    const double xi[3] = {pos[3 * i], pos[3 * i + 1], pos[3 * i + 2]};
+    const double eps_i = eps[i];
+    // Relative criterion (Springel 2005 eq. 18) needs |a_old|; Barnes-Hut where it is unknown or 0.
+    double aold = 0.0;
+    if (acc_old) {
+      const double* a = acc_old + 3 * i;
+      aold = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    }
+    const bool relative = aold > 0.0;
+    const double rel_thresh = alpha * aold / G;  // open if M l^2 > rel_thresh r^4
+    double ax = 0, ay = 0, az = 0, ph = 0;
+    std::size_t count = 0;
+    std::int32_t stack[512];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const std::int32_t k = stack[--top];
+      const TreeNode& nd = nodes[k];
+      const NodeMoments& mo = mom[k];
+      if (mo.mass == 0.0) continue;
+      // Minimum distance from the particle to the node's tight box (minimum image).
+      const double d2 = point_dist2(xi, nd);
+      if (split && d2 > r_cut2) continue;  // whole node beyond r_cut: short-range force negligible
+      const double l = mo.size;
+      const double hsoft = kSplineSupport * std::max(eps_i, mo.eps_max);
+      bool open = d2 == 0.0 || d2 < hsoft * hsoft;  // contains the particle, or softened pairs inside
+      double dx = xi[0] - mo.com[0], dy = xi[1] - mo.com[1], dz = xi[2] - mo.com[2];
+      mi.apply(dx, dy, dz);
+      const double r2 = dx * dx + dy * dy + dz * dz;
+      if (!open) {
+        // GADGET rule: open if the particle lies within 0.6 l of the node centre in every dimension
+        // (protects against the large errors of a far-off-centre COM, Springel 2005 sec. 3.1).
+        double cx = xi[0] - 0.5 * (nd.lo[0] + nd.hi[0]), cy = xi[1] - 0.5 * (nd.lo[1] + nd.hi[1]),
+               cz = xi[2] - 0.5 * (nd.lo[2] + nd.hi[2]);
+        mi.apply(cx, cy, cz);
+        const double m6 = 0.6 * l;
+        open = std::abs(cx) < m6 && std::abs(cy) < m6 && std::abs(cz) < m6;
+        // Periodic: the node's particles must all sit at the COM's image, |dx_k| + l < L_k / 2.
+        if (!open && periodic)
+          open = std::abs(dx) + l >= halfL[0] || std::abs(dy) + l >= halfL[1] || std::abs(dz) + l >= halfL[2];
+      }
+      if (!open) {
+        if (relative)
+          open = mo.mass * l * l > rel_thresh * r2 * r2;  // G M l^2 / r^4 > alpha |a_old| (eq. 18)
+        else
+          open = l * l > theta2 * r2;  // l / r > theta (Barnes & Hut 1986)
+      }
+      if (!open) {
+        // Multipole interaction with x = x_i - com: a = G [M g1 x + 1/2 (g2 (trI x + 2 I x) + g3 (x.I.x) x)],
+        // phi = -G [M g + 1/2 (g1 trI + g2 x.I.x)] (Taylor expansion of g(|x - d|) about the COM, where
+        // the dipole vanishes).
+        const Green gr = split ? green_split(r2, inv_2rs) : green_newton(r2);
+        double fx = mo.mass * gr.g1 * dx, fy = mo.mass * gr.g1 * dy, fz = mo.mass * gr.g1 * dz;
+        double p = mo.mass * gr.g;
+        if (quad) {
+          const double* I = mo.quad;
+          const double Ix = I[0] * dx + I[1] * dy + I[2] * dz;
+          const double Iy = I[1] * dx + I[3] * dy + I[4] * dz;
+          const double Iz = I[2] * dx + I[4] * dy + I[5] * dz;
+          const double xIx = dx * Ix + dy * Iy + dz * Iz, trI = I[0] + I[3] + I[5];
+          const double c1 = 0.5 * (gr.g2 * trI + gr.g3 * xIx);
+          fx += c1 * dx + gr.g2 * Ix;
+          fy += c1 * dy + gr.g2 * Iy;
+          fz += c1 * dz + gr.g2 * Iz;
+          p += 0.5 * (gr.g1 * trI + gr.g2 * xIx);
+        }
+        ax += fx; ay += fy; az += fz;
+        ph -= p;
+        ++count;
+        continue;
+      }
+      if (nd.n_children > 0) {
+        for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
+        continue;
+      }
+      // Opened leaf: particle-particle with spline softening of h = 2.8 max(eps_i, eps_j).
+      for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
+        if (j == i) continue;  // no self-interaction
+        double ex = xi[0] - pos[3 * j], ey = xi[1] - pos[3 * j + 1], ez = xi[2] - pos[3 * j + 2];
+        mi.apply(ex, ey, ez);
+        const double s2 = ex * ex + ey * ey + ez * ez;
+        if (split && s2 > r_cut2) continue;
+        const double h = kSplineSupport * std::max(eps_i, eps[j]);
+        ++count;
+        if (s2 == 0.0) {  // coincident particles: no force by symmetry; softened potential only
+          if (h > 0.0) ph += mass[j] / h * (-14.0 / 5.0);  // (m / h) W2(0) = -m / eps
+          continue;
+        }
+        const PairResult pr = pair_interaction(s2, mass[j], h, split, inv_2rs);
+        ax -= pr.fac * ex; ay -= pr.fac * ey; az -= pr.fac * ez;
+        ph += pr.phi;
+      }
+    }
+    acc[3 * i] = G * ax;
+    acc[3 * i + 1] = G * ay;
+    acc[3 * i + 2] = G * az;
+    if (pot) pot[i] = G * ph;
+    total += count;
+  }
+  return total;
+}
+
+}  // namespace pesph
