@@ -5,6 +5,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/array.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -85,8 +86,12 @@ nb::dict tree_gravity_py(CArr pos, CArr mass, CArr eps, double G, double theta, 
   }
   std::vector<double> acc(3 * n), pot(n);
   std::size_t interactions = 0;
+  double t_tree = 0, t_moments = 0, t_walk = 0;
   {
     nb::gil_scoped_release release;
+    using clock = std::chrono::steady_clock;
+    auto sec = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
+    const auto t0 = clock::now();
     pesph::Tree tree;
     tree.build(p, prm);
     // eps and acc_old follow the Morton permutation through ids (new index k holds old ids[k]).
@@ -97,11 +102,17 @@ nb::dict tree_gravity_py(CArr pos, CArr mass, CArr eps, double G, double theta, 
       if (ao)
         for (int d = 0; d < 3; ++d) aold_s[3 * k + d] = ao[3 * o + d];
     }
+    const auto t1 = clock::now();
     std::vector<pesph::NodeMoments> mom;
     pesph::compute_moments(tree, p.pos.data(), p.mass.data(), eps_s.data(), mom);
+    const auto t2 = clock::now();
     std::vector<double> acc_s(3 * n), pot_s(n);
     interactions = pesph::tree_gravity(tree, mom, p.pos.data(), p.mass.data(), eps_s.data(), nullptr,
                                        ao ? aold_s.data() : nullptr, gp, acc_s.data(), pot_s.data());
+    const auto t3 = clock::now();
+    t_tree = sec(t0, t1);
+    t_moments = sec(t1, t2);
+    t_walk = sec(t2, t3);
     for (std::size_t k = 0; k < n; ++k) {
       const std::size_t o = std::size_t(p.ids[k]);
       for (int d = 0; d < 3; ++d) acc[3 * o + d] = acc_s[3 * k + d];
@@ -112,6 +123,9 @@ nb::dict tree_gravity_py(CArr pos, CArr mass, CArr eps, double G, double theta, 
   out["acc"] = owned_numpy(std::move(acc), n, 3);
   out["pot"] = owned_numpy(std::move(pot), n, 1);
   out["interactions"] = interactions;
+  out["t_tree"] = t_tree;        // Morton sort + octree build (including the binding's permutation)
+  out["t_moments"] = t_moments;  // compute_moments
+  out["t_walk"] = t_walk;        // tree_gravity
   return out;
 }
 
@@ -127,5 +141,5 @@ void bind_gravity(nb::module_& m) {
         "pos (N,3), mass (N), eps (N) Plummer-equivalent softenings (spline support 2.8 eps); acc_old (N,3)\n"
         "switches to the relative opening criterion (Barnes-Hut otherwise). r_split > 0 gives the TreePM\n"
         "short-range force, cut at r_cut_factor * r_split. Returns {acc (N,3), pot (N), interactions} in\n"
-        "the input order; pot excludes the self-interaction.");
+        "the input order (pot excludes the self-interaction), and wall times t_tree, t_moments, t_walk [s].");
 }

@@ -37,20 +37,82 @@ struct Green {
   double g, g1, g2, g3;
 };
 
+/// Dimensionless split factors f_k(u), u = r / (2 r_s), and their u-derivatives:
+///   f0 = erfc(u)                                   f0' = -(2/sqrt(pi)) E
+///   f1 = S = erfc(u) + (2/sqrt(pi)) u E            f1' = -(4/sqrt(pi)) u^2 E
+///   f2 = 3 S + (4/sqrt(pi)) u^3 E                  f2' = -(8/sqrt(pi)) u^4 E
+///   f3 = 15 S + (1/sqrt(pi)) (20 u^3 + 8 u^5) E    f3' = -(16/sqrt(pi)) u^6 E
+/// so that g = f0/r, g1 = -f1/r^3, g2 = f2/r^5, g3 = -f3/r^7.
+inline void split_factors(double u, double f[4], double df[4]) {
+  const double u2 = u * u, u3 = u2 * u, E = std::exp(-u2), ec = std::erfc(u);
+  const double S = ec + 2.0 * kInvSqrtPi * u * E;
+  f[0] = ec;
+  f[1] = S;
+  f[2] = 3.0 * S + 4.0 * kInvSqrtPi * u3 * E;
+  f[3] = 15.0 * S + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E;
+  df[0] = -2.0 * kInvSqrtPi * E;
+  df[1] = -4.0 * kInvSqrtPi * u2 * E;
+  df[2] = -8.0 * kInvSqrtPi * u2 * u2 * E;
+  df[3] = -16.0 * kInvSqrtPi * u3 * u3 * E;
+}
+
+/// Piecewise cubic Hermite table of f0..f3 on [0, u_max] (GADGET tabulates its short-range factors
+/// too; the Hermite form with exact derivatives keeps the interpolation error below ~1e-12, well under
+/// the walk's own errors, instead of calling erfc and exp per interaction). Beyond the table the
+/// factors are computed directly.
+class SplitTable {
+ public:
+  static constexpr double kDu = 1.0 / 512.0;
+  explicit SplitTable(double u_max) {
+    n_ = int(std::ceil(u_max / kDu)) + 1;
+    c_.resize(std::size_t(n_) * 16);
+    double f0[4], d0[4], f1[4], d1[4];
+    split_factors(0.0, f0, d0);
+    for (int k = 0; k < n_; ++k) {
+      split_factors((k + 1) * kDu, f1, d1);
+      double* c = &c_[std::size_t(k) * 16];
+      for (int q = 0; q < 4; ++q) {  // p(s) = c0 + s c1 + s^2 c2 + s^3 c3, s in [0, 1)
+        const double a = d0[q] * kDu, b = d1[q] * kDu;
+        c[4 * q] = f0[q];
+        c[4 * q + 1] = a;
+        c[4 * q + 2] = 3.0 * (f1[q] - f0[q]) - 2.0 * a - b;
+        c[4 * q + 3] = 2.0 * (f0[q] - f1[q]) + a + b;
+      }
+      for (int q = 0; q < 4; ++q) { f0[q] = f1[q]; d0[q] = d1[q]; }
+    }
+  }
+  /// The first `nf` factors (2 for pair interactions, 4 for quadrupoles) at u.
+  inline void eval(double u, int nf, double* f) const {
+    const double t = u * (1.0 / kDu);
+    const int k = int(t);
+    if (k >= n_) {
+      double ff[4], df[4];
+      split_factors(u, ff, df);
+      for (int q = 0; q < nf; ++q) f[q] = ff[q];
+      return;
+    }
+    const double s = t - k;
+    const double* c = &c_[std::size_t(k) * 16];
+    for (int q = 0; q < nf; ++q) f[q] = c[4 * q] + s * (c[4 * q + 1] + s * (c[4 * q + 2] + s * c[4 * q + 3]));
+  }
+
+ private:
+  int n_ = 0;
+  std::vector<double> c_;
+};
+
 inline Green green_newton(double r2) {
   const double rinv = 1.0 / std::sqrt(r2), rinv2 = rinv * rinv;
   const double rinv3 = rinv * rinv2;
   return {rinv, -rinv3, 3.0 * rinv3 * rinv2, -15.0 * rinv3 * rinv2 * rinv2};
 }
 
-inline Green green_split(double r2, double inv_2rs) {
+inline Green green_split(double r2, double inv_2rs, const SplitTable& tab) {
   const double r = std::sqrt(r2), rinv = 1.0 / r, rinv2 = rinv * rinv;
-  const double u = r * inv_2rs, u2 = u * u, u3 = u2 * u;
-  const double E = std::exp(-u2), ec = std::erfc(u);
-  const double S = ec + 2.0 * kInvSqrtPi * u * E;
+  double f[4];
+  tab.eval(r * inv_2rs, 4, f);
   const double rinv3 = rinv * rinv2, rinv5 = rinv3 * rinv2;
-  return {ec * rinv, -S * rinv3, (3.0 * S + 4.0 * kInvSqrtPi * u3 * E) * rinv5,
-          -(15.0 * S + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E) * rinv5 * rinv2};
+  return {f[0] * rinv, -f[1] * rinv3, f[2] * rinv5, -f[3] * rinv5 * rinv2};
 }
 
 /// Pair interaction of a target with one source particle of mass m at separation dx = x_i - x_j,
@@ -74,7 +136,8 @@ struct PairResult {
   double fac, phi;
 };
 
-inline PairResult pair_interaction(double r2, double m, double h, bool split, double inv_2rs) {
+inline PairResult pair_interaction(double r2, double m, double h, bool split, double inv_2rs,
+                                   const SplitTable* tab) {
   double fac, phi;
   if (r2 >= h * h) {
     const double rinv = 1.0 / std::sqrt(r2);
@@ -95,9 +158,10 @@ inline PairResult pair_interaction(double r2, double m, double h, bool split, do
     }
   }
   if (split) {
-    const double us = std::sqrt(r2) * inv_2rs, ec = std::erfc(us);
-    fac *= ec + 2.0 * kInvSqrtPi * us * std::exp(-us * us);
-    phi *= ec;
+    double f[2];
+    tab->eval(std::sqrt(r2) * inv_2rs, 2, f);
+    fac *= f[1];
+    phi *= f[0];
   }
   return {fac, phi};
 }
@@ -192,6 +256,8 @@ std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& momen
   }
   if (!(gp.theta > 0.0)) throw std::invalid_argument("tree_gravity: theta must be > 0");
   const double theta2 = gp.theta * gp.theta;
+  // Table of the split factors up to u = r_cut / (2 r_s) plus a margin for node COMs beyond r_cut.
+  const SplitTable table(split ? 0.5 * gp.r_cut_factor + 1.0 : 0.0);
   const double G = gp.G, alpha = gp.err_tol;
   const bool quad = gp.max_order >= 2;
   MinImage mi;
@@ -269,7 +335,7 @@ std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& momen
         // Multipole interaction with x = x_i - com: a = G [M g1 x + 1/2 (g2 (trI x + 2 I x) + g3 (x.I.x) x)],
         // phi = -G [M g + 1/2 (g1 trI + g2 x.I.x)] (Taylor expansion of g(|x - d|) about the COM, where
         // the dipole vanishes).
-        const Green gr = split ? green_split(r2, inv_2rs) : green_newton(r2);
+        const Green gr = split ? green_split(r2, inv_2rs, table) : green_newton(r2);
         double fx = mo.mass * gr.g1 * dx, fy = mo.mass * gr.g1 * dy, fz = mo.mass * gr.g1 * dz;
         double p = mo.mass * gr.g;
         if (quad) {
@@ -306,7 +372,7 @@ std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& momen
           if (h > 0.0) ph += mass[j] / h * (-14.0 / 5.0);  // (m / h) W2(0) = -m / eps
           continue;
         }
-        const PairResult pr = pair_interaction(s2, mass[j], h, split, inv_2rs);
+        const PairResult pr = pair_interaction(s2, mass[j], h, split, inv_2rs, &table);
         ax -= pr.fac * ex; ay -= pr.fac * ey; az -= pr.fac * ez;
         ph += pr.phi;
       }
