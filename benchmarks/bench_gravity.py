@@ -5,8 +5,8 @@ short-range split), N = n^3 and thread count, one call of each opening mode:
 
 - "bh":       Barnes-Hut, theta = GravityParams default (first step of a run),
 - "relative": GADGET relative criterion, err_tol = default, a_old from the "bh" pass (later steps),
-- "treepm":   periodic short range, r_s = 1.25 cells of an n^3 mesh, r_cut = 4.5 r_s, relative criterion
-              with a_old = the short-range BH result (the PM half is not timed here; see bench_pm.py).
+- "treepm":   periodic short range, r_s = 1.25 cells of an n^3 mesh, r_cut = 4.5 r_s; the relative pass
+              uses a_old = short-range BH + PMSolver long range (the PM is not timed; see bench_pm.py).
 
 Reported from the binding's own timers: tree build (Morton sort + octree, including the binding's
 particle copy/permutation), moments, walk; interactions per particle; walk interactions/s and
@@ -94,7 +94,12 @@ def speed_case(dist: str, n: int, threads: int) -> list[dict]:
     else:
         kw = {}
     bh = _engine.tree_gravity(pos, m, eps, G=G, theta=DEFAULT_THETA, **kw)
-    rel = _engine.tree_gravity(pos, m, eps, G=G, err_tol=DEFAULT_TOL, acc_old=bh["acc"], **kw)
+    a_old = bh["acc"]
+    if dist == "treepm":  # the relative criterion wants the total |a_old|: add the PM long range (untimed)
+        from pesph.cosmology.pm import PMSolver
+
+        a_old = a_old + PMSolver(n, 1.0, G=G, r_s_cells=1.25).accelerations(pos, m)
+    rel = _engine.tree_gravity(pos, m, eps, G=G, err_tol=DEFAULT_TOL, acc_old=a_old, **kw)
     for mode, out in (("bh", bh), ("relative", rel)):
         inter = out["interactions"]
         rows.append({
