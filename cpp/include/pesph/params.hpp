@@ -57,8 +57,8 @@ struct EngineParams {
   /// physical units (GADGET's SofteningComovingType / SofteningMaxPhysType): eps = min(eps_c, eps_max/a).
   std::array<double, 6> softening{0, 0, 0, 0, 0, 0};
   std::array<double, 6> softening_max_physical{inf_(), inf_(), inf_(), inf_(), inf_(), inf_()};
-  double grav_theta = 0.7;       ///< Barnes-Hut opening angle of the first force evaluation
-  double grav_err_tol = 0.0025;  ///< GADGET relative opening criterion afterwards
+  double grav_theta = 0.5;       ///< Barnes-Hut opening angle of the first force evaluation
+  double grav_err_tol = 0.005;   ///< GADGET relative opening criterion afterwards (docs/gravity.md)
   bool long_range = false;       ///< a PM long-range force is added (set_long_range_acc); periodic only
   double r_split = 0.0;          ///< TreePM split scale r_s (comoving; > 0 when long_range)
   double r_cut_factor = 4.5;     ///< tree force cut at r_cut_factor * r_split
@@ -110,6 +110,8 @@ struct EngineParams {
     need(!long_range || (periodic && gravity && r_split > 0.0),
          "a long-range (PM) force needs gravity, a periodic box and r_split > 0");
     need(r_cut_factor > 0.0, "r_cut_factor must be > 0");
+    need(!(gravity && periodic) || long_range,
+         "gravity in a periodic box needs the long-range PM force (long_range with r_split > 0)");
     if (long_range)
       need(r_cut_factor * r_split < 0.5 * std::min({box_size[0], box_size[1], box_size[2]}),
            "the tree cut r_cut_factor * r_split must be below half the box (use a finer PM mesh)");

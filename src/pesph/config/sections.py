@@ -203,9 +203,9 @@ class Gravity:
                                                      gt=0)
     max_physical_softening_dm: float | None = param(None, "cap on the physical dark-matter "
                                                           "softening; null: none", gt=0)
-    opening_angle: float = param(0.7, "Barnes-Hut opening angle of the first force evaluation",
+    opening_angle: float = param(0.5, "Barnes-Hut opening angle of the first force evaluation",
                                  gt=0, lt=2)
-    err_tol_force_acc: float = param(0.0025, "GADGET relative opening criterion: open a node "
+    err_tol_force_acc: float = param(0.005, "GADGET relative opening criterion: open a node "
                                              "if G M l^2/r^4 > tol |a_old|", gt=0)
     pm_mesh: int | None = param(None, "PM mesh cells per side (periodic boxes); null: the power "
                                       "of two >= 2 N^(1/3) of the most numerous type", ge=8)
