@@ -1,0 +1,106 @@
+"""Linear growth in the engine (TreePM, LCDM) and a cosmological run through the driver.
+
+1. A single growing-mode plane wave (the box's fundamental mode) of a 16^3 dark-matter lattice in
+   200 Mpc/h, z = 50 -> 1.5, against Cosmology.growth_factor (tools/validation/cosmo_growth.py).
+2. `pesph ic cosmo --n 8 --gas` run through the CLI/driver: interrupted + --restart equals an
+   uninterrupted run bit for bit; the snapshot has PartType1, the cosmological header and GADGET
+   velocities (file v = w / a^1.5).
+"""
+
+import io
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools" / "validation"))
+cosmo_growth = pytest.importorskip("cosmo_growth")
+
+
+def test_fundamental_mode_grows_as_linear_theory():
+    run = cosmo_growth.ModeRun(n=16, box=200000.0, a_i=1 / 51.0, a_end=0.4, mode=(1, 0, 0))
+    # the TreePM force of the mode equals the fluid force 4 pi G rho_bar psi (measured 1.0006)
+    assert run.eps == pytest.approx(1.0, abs=3e-3)
+    run.run_to(0.4)
+    D = run.cosmo.growth_factor(run.engine.time) / run.D_i
+    g = run.amplitude() / D
+    # measured 0.990 (dt_max 0.025 in ln a; the deficit is first order in the step: 0.982 at 0.05,
+    # 0.996 at 0.0125 to a = 0.2; see docs/validation-cosmology.md)
+    assert g == pytest.approx(1.0, abs=0.02)
+    assert run.velocity_amplitude() == pytest.approx(1.0, abs=0.03)  # measured 0.985 at a = 0.2
+
+
+def _cli(args):
+    from pesph.cli import main
+
+    return main(args)
+
+
+@pytest.fixture(scope="module")
+def cosmo_box(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cosmo_box")
+    assert _cli(["ic", "cosmo", "--box", "10", "--n", "8", "--gas", "--z-start", "49",
+                 "--power-model", "eh98", "--output", str(d / "ics.hdf5")]) in (0, None)
+    params = {
+        "InitialConditions": {"file": "ics.hdf5", "periodic": True},
+        "Hydro": {"preset": "desph"},
+        "TimeIntegration": {"time_end": 0.05},
+        "Gravity": {"enabled": True, "softening_gas": 50.0, "softening_dm": 50.0},
+        "Cosmology": {"enabled": True, "Omega_m": 0.3, "Omega_L": 0.7, "Omega_b": 0.045, "h": 0.7},
+        "Snapshots": {"redshifts": [39.0]},
+        "Statistics": {"every_n_steps": 5},
+        "Restarts": {"every_wall_minutes": 0},
+    }
+    (d / "box.yml").write_text(yaml.safe_dump(params))
+    return d
+
+
+def _snaps(directory):
+    out = {}
+    for path in sorted(directory.glob("snapshot_*.hdf5")):
+        with h5py.File(path, "r") as f:
+            out[path.name] = {g: {k: f[g][k][()] for k in f[g]} for g in ("PartType0", "PartType1")}
+            out[path.name]["Header"] = dict(f["Header"].attrs)
+    return out
+
+
+def test_cosmological_box_restart_is_bit_for_bit_and_snapshot_is_gadget(cosmo_box):
+    from pesph.driver import Simulation
+
+    d = cosmo_box
+    assert _cli(["run", str(d / "box.yml"), "--output", str(d / "full"), "--overwrite"]) in (0, None)
+    part = Simulation(d / "box.yml", d / "part", progress_stream=io.StringIO())
+    full_steps = None
+    with open(d / "full" / "statistics.csv") as f:
+        full_steps = int(f.read().strip().splitlines()[-1].split(",")[1])
+    assert full_steps > 10
+    res = part.run(max_steps=full_steps // 2)
+    assert res["status"] == "interrupted"
+    assert _cli(["run", str(d / "box.yml"), "--output", str(d / "part"), "--restart"]) in (0, None)
+    a, b = _snaps(d / "full"), _snaps(d / "part")
+    assert list(a) == list(b) and len(a) == 2
+    for name in a:
+        for grp in ("PartType0", "PartType1"):
+            for field, arr in a[name][grp].items():
+                assert np.array_equal(arr, b[name][grp][field]), (name, grp, field)
+    # final snapshot: cosmological header and GADGET velocities against the engine's w
+    last = sorted(a)[-1]
+    hdr = a[last]["Header"]
+    t = float(hdr["Time"])
+    assert t == pytest.approx(0.05, rel=1e-6)
+    assert hdr["Redshift"] == pytest.approx(1 / t - 1, rel=1e-12)
+    assert hdr["Omega0"] == 0.3 and hdr["HubbleParam"] == 0.7
+    assert a[last]["PartType1"]["Coordinates"].shape == (512, 3)
+    sim = Simulation(d / "box.yml", d / "part", restart=True, progress_stream=io.StringIO())
+    sim.run()  # already complete: rebuilds the engine from the final restart file only
+    e = sim.engine
+    ids, w = np.asarray(e.ids), np.asarray(e.vel)
+    for grp in ("PartType0", "PartType1"):
+        order = np.argsort(a[last][grp]["ParticleIDs"])
+        v_file = a[last][grp]["Velocities"][order]
+        sel = np.isin(ids, a[last][grp]["ParticleIDs"])
+        w_eng = w[sel][np.argsort(ids[sel])]
+        assert np.allclose(v_file, w_eng / e.time**1.5, rtol=1e-6, atol=0), grp
