@@ -27,10 +27,21 @@ def test_fundamental_mode_grows_as_linear_theory():
     run.run_to(0.4)
     D = run.cosmo.growth_factor(run.engine.time) / run.D_i
     g = run.amplitude() / D
-    # measured 0.990 (dt_max 0.025 in ln a; the deficit is first order in the step: 0.982 at 0.05,
-    # 0.996 at 0.0125 to a = 0.2; see docs/validation-cosmology.md)
-    assert g == pytest.approx(1.0, abs=0.02)
-    assert run.velocity_amplitude() == pytest.approx(1.0, abs=0.03)  # measured 0.985 at a = 0.2
+    # Measured 0.9984 to a = 0.4 (1.0005 to a = 0.2; dt_max 0.025 in ln a). Before the fix of the long-range closing kick (it used
+    # the force of the start of the PM step) this was 0.990, a deficit first order in the step
+    # (0.982 at dt_max 0.05, 0.996 at 0.0125); now 1.0003 / 1.0005 / 1.0006 at 0.05 / 0.025 / 0.0125.
+    assert g == pytest.approx(1.0, abs=5e-3)
+    assert run.velocity_amplitude() == pytest.approx(1.0, abs=6e-3)  # measured 0.9968 at a = 0.4
+
+
+def test_growth_does_not_depend_on_the_pm_step():
+    """A KDK error in the long-range kicks shows up as a dt-dependent growth (it did, at 1st order)."""
+    g = []
+    for dt in (0.05, 0.025):
+        run = cosmo_growth.ModeRun(n=16, box=200000.0, a_i=1 / 51.0, a_end=0.15, mode=(1, 0, 0), dt_max=dt)
+        run.run_to(0.15)
+        g.append(run.amplitude() / (run.cosmo.growth_factor(run.engine.time) / run.D_i))
+    assert abs(g[0] - g[1]) < 1e-3  # measured 2e-4 (1e-2 with the old first-order kick)
 
 
 def _cli(args):

@@ -428,11 +428,12 @@ void Engine::step_finish(StepInfo& info) {
                              "(call set_long_range_acc in the step hook when long_range_due)");
     const double half_pm = 0.5 * double(bin_ticks(timebin_t(pm_bin())));
     if (pm_pending_) {
-      // Closing long-range half-kick of the PM step that ends now (every particle is at a step
-      // boundary here since no bin exceeds the PM bin), then the new acceleration.
+      // Closing long-range half-kick of the PM step that ends now, with the NEW acceleration
+      // (kick-drift-kick: the closing kick uses the force at the end of the step; every particle
+      // is at a step boundary here since no bin exceeds the PM bin).
+      std::copy(pm_new_.begin(), pm_new_.end(), p.pm_acc.begin());
       const double kg = factor(f_grav, double(ti_pm_begin) + half_pm, double(ti_current));
       for (std::size_t k = 0; k < 3 * p.n; ++k) p.vel[k] += kg * p.pm_acc[k];
-      std::copy(pm_new_.begin(), pm_new_.end(), p.pm_acc.begin());
       ti_pm_begin = ti_current;
       update_dpdt();
     }
