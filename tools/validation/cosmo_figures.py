@@ -124,6 +124,23 @@ def gas_figure(run_dir, out_png):
             "mass_fraction_delta_gt_1e3": float(m[delta > 1e3].sum() / m.sum())}
 
 
+def warren_corrected(snapshot, edges, min_members=20, b=0.2):
+    """FoF of the snapshot with the Warren et al. (2006) correction M -> M (1 - N^-0.6)."""
+    from pesph.analysis.fof import friends_of_friends
+
+    with h5py.File(snapshot, "r") as f:
+        hdr = dict(f["Header"].attrs)
+        pos = np.concatenate([f[t]["Coordinates"][...] for t in ("PartType0", "PartType1") if t in f])
+        mass = np.concatenate([f[t]["Masses"][...] for t in ("PartType0", "PartType1") if t in f])
+    box = float(np.atleast_1d(hdr["BoxSize"])[0])
+    cat = friends_of_friends(pos, box, b=b, mass=mass, min_members=min_members)
+    m = cat.mass * 1e10 * (1.0 - cat.count.astype(float) ** -0.6)
+    cnt, _ = np.histogram(np.log10(m), bins=edges)
+    vol = (box / 1e3) ** 3
+    dlog = np.diff(edges)
+    return cnt, cnt / vol / dlog, np.sqrt(np.maximum(cnt, 1)) / vol / dlog
+
+
 def hmf_figure(json_path, out_png):
     if not os.path.exists(json_path):
         return None
@@ -137,6 +154,20 @@ def hmf_figure(json_path, out_png):
                                   gridspec_kw={"height_ratios": [3, 1.3]})
     M = 10**lm
     ax.errorbar(M[ok], n[ok], yerr=err[ok], fmt="ko", label=f"FoF b=0.2 ({int(cnt.sum())} groups)")
+    wc = None
+    if "log10_m_edges" in r or "edges" in r:
+        edges = np.asarray(r.get("log10_m_edges", r.get("edges")))
+    else:
+        d = np.diff(lm).mean()
+        edges = np.concatenate([lm - d / 2, [lm[-1] + d / 2]])
+    try:
+        cnt_w, n_w, e_w = warren_corrected(r["snapshot"], edges)
+        okw = cnt_w > 0
+        ax.errorbar(M[okw] * 1.03, n_w[okw], yerr=e_w[okw], fmt="s", mfc="none", color="0.4",
+                    label="FoF, Warren+06 corrected M(1-N^-0.6)")
+        wc = {"count": cnt_w.tolist(), "dn_dlog10m": n_w.tolist()}
+    except Exception as exc:  # noqa: BLE001 - the corrected points are optional
+        print("warren correction skipped:", exc)
     styles = {"sheth_tormen": ("C0", "-", "Sheth-Tormen (pesph, EH98)"),
               "sheth99": ("C1", "--", "Sheth-Tormen 1999 (colossus, fof)"),
               "tinker08": ("C2", ":", "Tinker 2008 (colossus, 200m)")}
@@ -147,6 +178,11 @@ def hmf_figure(json_path, out_png):
         ax.plot(M, v, color=c, ls=ls, label=lab)
         axr.plot(M[ok], n[ok] / v[ok], color=c, ls=ls, marker="o", ms=3)
         ratios[k] = (n[ok] / v[ok]).tolist()
+        if wc is not None:
+            nw = np.asarray(wc["dn_dlog10m"])
+            okw = nw > 0
+            axr.plot(M[okw] * 1.03, nw[okw] / v[okw], color=c, ls="none", marker="s", mfc="none", ms=3)
+            wc.setdefault("ratio_to_models", {})[k] = (nw / v).tolist()
     axr.axhline(1, color="k", lw=0.5)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -160,7 +196,8 @@ def hmf_figure(json_path, out_png):
     fig.savefig(out_png, dpi=90)
     plt.close(fig)
     return {"json": json_path, "z": r["redshift"], "n_groups": int(cnt.sum()),
-            "log10_m": lm[ok].tolist(), "count": cnt[ok].tolist(), "ratio_to_models": ratios}
+            "log10_m": lm[ok].tolist(), "count": cnt[ok].tolist(), "ratio_to_models": ratios,
+            "warren_corrected": wc}
 
 
 def power_figure(final_json, ics_json, out_png):
@@ -173,21 +210,33 @@ def power_figure(final_json, ics_json, out_png):
         if not os.path.exists(path):
             continue
         r = json.load(open(path))
-        k, P, lin = map(np.asarray, (r["k_h_mpc"], r["power_mpc3_h3"], r["linear_theory"]))
+        k, P, lin, nm = map(np.asarray, (r["k_h_mpc"], r["power_mpc3_h3"], r["linear_theory"], r["n_modes"]))
+        k_ny = math.pi * 48 / (r["box_size_kpc_h"] / 1e3)
+        keep = k < 1.5 * k_ny
+        k, P, lin, nm = k[keep], P[keep], lin[keep], nm[keep]
         z = r["redshift"]
         ax.loglog(k, P, "o", color=col, ms=4, label=f"{tag} z={z:.2f} measured")
         ax.loglog(k, lin, "-", color=col, lw=1, label=f"linear z={z:.2f}")
         axr.semilogx(k, P / lin, "o-", color=col, ms=3)
-        k_ny = math.pi * 48 / (r["box_size_kpc_h"] / 1e3)
         low = k < 0.5 * k_ny
-        out[tag] = {"z": z, "k": k.tolist(), "ratio_to_linear": (P / lin).tolist(),
-                    "mean_ratio_k_lt_0.3": float(np.mean((P / lin)[k < 0.3])) if np.any(k < 0.3) else None,
-                    "mean_ratio_k_lt_half_nyquist": float(np.mean((P / lin)[low]))}
+        q = k < 0.35
+        out[tag] = {"z": z, "k": k.tolist(), "ratio_to_linear": (P / lin).tolist(), "n_modes": nm.tolist(),
+                    "k_nyquist_particles": k_ny,
+                    "modes_weighted_ratio_k_lt_0.35": float(np.sum(nm[q] * (P / lin)[q]) / np.sum(nm[q])),
+                    "n_modes_k_lt_0.35": int(nm[q].sum()),
+                    "modes_weighted_ratio_k_lt_half_nyquist": float(np.sum(nm[low] * (P / lin)[low]) / np.sum(nm[low]))}
+        axr.axvline(k_ny, color="0.5", ls=":", lw=1)
     axr.axhline(1, color="k", lw=0.5)
+    ax.axvline(k_ny, color="0.5", ls=":", lw=1, label="particle Nyquist")
     ax.set_ylabel(r"P(k) [(Mpc/h)$^3$]")
     axr.set_ylabel("P / P_lin")
     axr.set_xlabel("k [h/Mpc]")
     axr.set_yscale("log")
+    axr.set_ylim(0.5, 50)
+    from matplotlib.ticker import NullFormatter
+
+    for a_ in (ax, axr):
+        a_.xaxis.set_minor_formatter(NullFormatter())
     ax.legend(fontsize=8)
     ax.set_title("DM-only 48^3, 50 Mpc/h (128^3 CIC mesh)")
     fig.tight_layout()

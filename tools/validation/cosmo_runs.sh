@@ -34,11 +34,13 @@ run_box() {  # run_box NAME YML [extra pesph run args]
 
 yml_with_end() {  # yml_with_end SRC Z_END -> path of a copy ending at Z_END
   local src=$1 z=$2 dst
-  dst="examples/cosmo/.$(basename "$src" .yml)_zend${z}.yml"
+  dst="runs/$(basename "$src" .yml)_zend${z}.yml"
   "$PY" - "$src" "$z" "$dst" <<'PYEOF'
-import sys, yaml
+import os, sys, yaml
 src, z, dst = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 cfg = yaml.safe_load(open(src))
+ic = cfg["InitialConditions"]
+ic["file"] = os.path.abspath(os.path.join(os.path.dirname(src), ic["file"]))
 cfg["TimeIntegration"]["time_end"] = 1.0 / (1.0 + z)
 cfg["Snapshots"]["redshifts"] = [r for r in cfg["Snapshots"]["redshifts"] if r >= z]
 yaml.safe_dump(cfg, open(dst, "w"), sort_keys=False)
@@ -77,8 +79,8 @@ for step in "${steps[@]}"; do
     analyse)
       last=$(ls runs/dmonly_48/snapshot_*.hdf5 | tail -n 1)
       pesph analyse massfunction "$last" --min-members 20 --n-bins 8 --output runs/dmonly_48/hmf
-      pesph analyse power "$last" --n-mesh 128 --workers "$THREADS" --output runs/dmonly_48/power_final
-      pesph analyse power runs/ics/ics_dm48_50Mpch_z49.hdf5 --no-shot-noise --n-mesh 128 \
+      pesph analyse power "$last" --n-mesh 128 --n-bins 60 --workers "$THREADS" --output runs/dmonly_48/power_final
+      pesph analyse power runs/ics/ics_dm48_50Mpch_z49.hdf5 --no-shot-noise --n-mesh 128 --n-bins 60 \
         --workers "$THREADS" --output runs/dmonly_48/power_ics ;;
     figures)
       "$PY" tools/validation/cosmo_figures.py ;;
