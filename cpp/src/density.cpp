@@ -49,7 +49,7 @@ inline bool invert3(const double* m, double* inv) {
 struct NeighbourList {
   std::vector<std::uint32_t> j;
   std::vector<double> dx, r2;
-  void clear() { j.clear(); dx.clear(); r2.clear(); }
+  std::size_t n = 0;  ///< entries in use (the vectors keep their capacity)
 };
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
@@ -57,21 +57,29 @@ struct NeighbourList {
 inline void filter_candidates(const Tree& tree, const Particles& p, const MinImage& img, std::size_t i,
                               double R, const std::uint32_t* cand, const double* xs,
                               const std::vector<LeafRange>& ranges, NeighbourList& nl) {
-  nl.clear();
+  // Sized for the worst case once, then filled by index: the candidate loop has no push_back.
+  std::size_t cap = 0;
+  for (const LeafRange& lr : ranges) cap += lr.end - lr.begin;
+  if (nl.r2.size() < cap) { nl.j.resize(cap); nl.dx.resize(3 * cap); nl.r2.resize(cap); }
+  std::size_t m = 0;
+  std::uint32_t* oj = nl.j.data();
+  double* odx = nl.dx.data();
+  double* or2 = nl.r2.data();
   const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2], R2 = R * R;
   for (const LeafRange& lr : ranges) {
     if (tree.point_dist2(&p.pos[3 * i], tree.nodes[lr.node]) >= R2) continue;
-  for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
-    double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
-    img.apply(dx, dy, dz);
-    const double r2 = dx * dx + dy * dy + dz * dz;
-    if (r2 < R2) {
-      nl.j.push_back(cand[k]);
-      nl.dx.push_back(dx); nl.dx.push_back(dy); nl.dx.push_back(dz);
-      nl.r2.push_back(r2);
+    for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
+      double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+      img.apply(dx, dy, dz);
+      const double r2 = dx * dx + dy * dy + dz * dz;
+      // Branch-free compaction: always write, advance only when kept.
+      oj[m] = cand[k];
+      odx[3 * m] = dx; odx[3 * m + 1] = dy; odx[3 * m + 2] = dz;
+      or2[m] = r2;
+      m += (r2 < R2);
     }
   }
-  }
+  nl.n = m;
 }
 
 template <class K, bool Full, bool CD10>
@@ -82,7 +90,7 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
   const double H2 = H * H;
   const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
   s = Sums();
-  const std::size_t nn = nl.j.size();
+  const std::size_t nn = nl.n;
   for (std::size_t k = 0; k < nn; ++k) {
     const double r2 = nl.r2[k];
     if (r2 >= H2) continue;  // the list reaches 1.15 H: skipping is cheaper than zero terms
