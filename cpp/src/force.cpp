@@ -43,8 +43,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
   const double cv = e.visc_v_, ch = e.visc_h_;  // comoving frame factors (1, 0 outside cosmology)
 #pragma omp parallel
   {
-    std::vector<std::uint32_t> cand;
-    std::vector<double> xs;
+    std::vector<std::uint32_t> cand, pj;
+    std::vector<double> xs, pdx, pr2;
     std::vector<LeafRange> ranges;
 #pragma omp for schedule(dynamic, 4)
     for (std::size_t l = 0; l < leaves.size(); ++l) {
@@ -54,6 +54,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         if (p.active[i] && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
       e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
+      if (pj.size() < cand.size()) { pj.resize(cand.size()); pdx.resize(3 * cand.size()); pr2.resize(cand.size()); }
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!p.active[i] || !p.is_gas(i)) continue;
         const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
@@ -65,17 +66,29 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         const double P_i = p.pressure[i], u_i = p.u[i];
         double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 2.0 * c_i;
         int min_bin = 127, max_bin_ngb = 0;
+        // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), compacted branch-free, so
+        // that the unpredictable in/out test does not stall the physics pass below.
+        std::size_t npair = 0;
         for (const LeafRange& lr : ranges) {
           const TreeNode& cl = e.tree.nodes[lr.node];
           const double R = std::max(Hi, cl.h_max);
           if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
-        for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
-          const std::uint32_t j = cand[k];
-          double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
-          img.apply(dx, dy, dz);
-          const double r2 = dx * dx + dy * dy + dz * dz;
-          const double Hj = p.h[j];
-          if (j == i || (r2 >= Hi2 && r2 >= Hj * Hj)) continue;
+          for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
+            const std::uint32_t j = cand[k];
+            double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
+            img.apply(dx, dy, dz);
+            const double r2 = dx * dx + dy * dy + dz * dz;
+            const double Hj = p.h[j];
+            pj[npair] = j;
+            pdx[3 * npair] = dx; pdx[3 * npair + 1] = dy; pdx[3 * npair + 2] = dz;
+            pr2[npair] = r2;
+            npair += (j != i) & ((r2 < Hi2) | (r2 < Hj * Hj));
+          }
+        }
+        // Pass 2: the pair terms.
+        for (std::size_t k = 0; k < npair; ++k) {
+          const std::uint32_t j = pj[k];
+          const double dx = pdx[3 * k], dy = pdx[3 * k + 1], dz = pdx[3 * k + 2], r2 = pr2[k];
           const double r = std::sqrt(r2), rinv = 1.0 / r;
           // Branch-free: q clamped to 1 gives W' = 0 outside a support (kernels.hpp).
           double w, dw;
@@ -115,7 +128,6 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
           az -= fac * dz;
           min_bin = std::min<int>(min_bin, p.bin[j]);
           max_bin_ngb = std::max<int>(max_bin_ngb, p.bin[j]);
-        }
         }
         p.acc[3 * i] = ax;
         p.acc[3 * i + 1] = ay;
