@@ -49,6 +49,7 @@ inline bool invert3(const double* m, double* inv) {
 struct NeighbourList {
   std::vector<std::uint32_t> j;
   std::vector<double> dx, r2;
+  mutable std::vector<std::uint32_t> sel;  ///< scratch: entries inside the current H
   std::size_t n = 0;  ///< entries in use (the vectors keep their capacity)
 };
 
@@ -60,7 +61,7 @@ inline void filter_candidates(const Tree& tree, const Particles& p, const MinIma
   // Sized for the worst case once, then filled by index: the candidate loop has no push_back.
   std::size_t cap = 0;
   for (const LeafRange& lr : ranges) cap += lr.end - lr.begin;
-  if (nl.r2.size() < cap) { nl.j.resize(cap); nl.dx.resize(3 * cap); nl.r2.resize(cap); }
+  if (nl.r2.size() < cap) { nl.j.resize(cap); nl.dx.resize(3 * cap); nl.r2.resize(cap); nl.sel.resize(cap); }
   std::size_t m = 0;
   std::uint32_t* oj = nl.j.data();
   double* odx = nl.dx.data();
@@ -90,10 +91,18 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
   const double H2 = H * H;
   const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
   s = Sums();
+  // The list reaches 1.15 H: first the indices inside H, compacted branch-free (the in/out test
+  // is unpredictable), then the sums over those.
   const std::size_t nn = nl.n;
+  std::uint32_t* sel = nl.sel.data();
+  std::size_t ns = 0;
   for (std::size_t k = 0; k < nn; ++k) {
+    sel[ns] = std::uint32_t(k);
+    ns += nl.r2[k] < H2;
+  }
+  for (std::size_t kk = 0; kk < ns; ++kk) {
+    const std::size_t k = sel[kk];
     const double r2 = nl.r2[k];
-    if (r2 >= H2) continue;  // the list reaches 1.15 H: skipping is cheaper than zero terms
     const double dx = nl.dx[3 * k], dy = nl.dx[3 * k + 1], dz = nl.dx[3 * k + 2];
     const std::uint32_t j = nl.j[k];
     const double r = std::sqrt(r2), q = r * hinv;
