@@ -72,7 +72,7 @@ Restarts:
   every_wall_minutes: 60.0    # wall-clock minutes between periodic restart dumps; 0 for none
 
 Tree:
-  leaf_size: 16               # particles per tree leaf / active group
+  leaf_size: 32               # particles per tree leaf / active group (32: fastest measured, docs/performance.md)
 
 Gravity:                      # docs/gravity.md
   enabled: false              # switch self-gravity on (needed for dark matter particles); TreePM in periodic boxes, tree alone otherwise

@@ -45,7 +45,7 @@ def test_defaults_match_engine_api_defaults():
     assert (v["alpha_min"], v["alpha_max"], v["visc_decay_length"], v["visc_source"]) == \
         (0.1, 2.0, 3.73, 2.0)
     assert v["courant"] == 0.15 and v["eta_acc"] == 0.025 and v["limiter"] is True
-    assert v["limiter_bins"] == 2 and v["leaf_size"] == 16 and v["h_max"] == math.inf
+    assert v["limiter_bins"] == 2 and v["leaf_size"] == 32 and v["h_max"] == math.inf
     assert v["dt_max"] == 1.0  # null -> time_end - time_begin
     assert math.isclose(v["gamma"], 5 / 3)
     assert cfg.Units.UnitLength_in_cm == 3.085678e21

@@ -48,7 +48,7 @@ struct EngineParams {
   // --- box and tree ---
   bool periodic = false;
   std::array<double, 3> box_size{1.0, 1.0, 1.0};
-  int leaf_size = 16;
+  int leaf_size = 32;  // measured fastest for the SPH loops (docs/performance.md)
   double density_contrast_limit = 100.0;  ///< PESPH clamp of x_i/x_j in the grad-h term
   // --- self-gravity (tree; plus a long-range PM force supplied by Python when long_range) ---
   bool gravity = false;

@@ -184,7 +184,7 @@ class Restarts:
 class Tree:
     """Neighbour tree."""
 
-    leaf_size: int = param(16, "particles per tree leaf / active group", ge=1)
+    leaf_size: int = param(32, "particles per tree leaf / active group (32: fastest measured, docs/performance.md)", ge=1)
 
 
 @dataclass
