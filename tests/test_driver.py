@@ -197,3 +197,22 @@ def test_snapshot_field_selection(tmp_path):
     with h5py.File(tmp_path / "o" / "snaps" / "snap_0000.hdf5", "r") as f:
         assert sorted(f["PartType0"]) == ["Coordinates", "Density", "InternalEnergy", "Masses",
                                           "ParticleIDs", "Velocities"]
+
+
+def test_snapshots_are_written_at_the_requested_times_exactly(tmp_path):
+    """Outputs between step boundaries: the driver drifts every particle to the output time."""
+    import h5py
+
+    from frontend_helpers import blast_ic, params_file
+    from pesph.driver import Simulation
+
+    ic = blast_ic(tmp_path / "ic.hdf5")
+    times = [0.00123, 0.0071, 0.0137]
+    cfg = params_file(tmp_path, str(ic), Snapshots={"times": times, "delta_time": None})
+    sim = Simulation(cfg, tmp_path / "out")
+    sim.run()
+    written = []
+    for path in sim.snapshots_written[:3]:
+        with h5py.File(path) as f:
+            written.append(float(f["Header"].attrs["Time"]))
+    assert written == pytest.approx(times, rel=1e-12, abs=0)

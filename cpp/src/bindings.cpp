@@ -172,6 +172,11 @@ NB_MODULE(_engine, m) {
            "kind"_a, "ti0"_a, "ti1"_a,
            "Integral between two ticks: time = int dt, grav = int dt/a, drift = int dt/a^2, hydro = "
            "int a^-3(gamma-1) dt, entropy = int a^-(3(gamma-1)/2+1) dt (the interval outside cosmology).")
+      .def_prop_ro("next_sync_tick", &Engine::next_sync_tick, "Tick at which the next step ends.")
+      .def("tick_of_time", &Engine::tick_of_time, "t"_a, "Nearest tick of time t (a in comoving runs).")
+      .def("drift_to_tick",
+           [](Engine& e, pesph::integertime_t ti) { nb::gil_scoped_release r; e.drift_to_tick(ti); }, "ti"_a,
+           "Drift all particles to tick ti <= next_sync_tick without kicks (exact snapshot times).")
       .def_prop_ro("long_range_due", &Engine::long_range_due)
       .def("set_long_range_acc",
            [](Engine& e, nb::handle acc) {

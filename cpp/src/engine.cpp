@@ -378,13 +378,31 @@ void Engine::drift_to(integertime_t ti_new) {
   ti_current = ti_new;
 }
 
+integertime_t Engine::next_sync_tick() const {
+  integertime_t ti_next = max_ticks;
+  for (std::size_t i = 0; i < p.n; ++i) ti_next = std::min(ti_next, p.ti_begin[i] + bin_ticks(p.bin[i]));
+  return ti_next;
+}
+
+integertime_t Engine::tick_of_time(double t) const {
+  const double tau = prm.comoving ? std::log(t) : t;
+  const double ticks = std::round((tau - tau_begin_) / dt_tick());
+  return integertime_t(std::clamp(ticks, 0.0, double(max_ticks)));
+}
+
+void Engine::drift_to_tick(integertime_t ti) {
+  if (in_step_) throw std::logic_error("drift_to_tick: not inside a step");
+  if (ti < ti_current || ti > next_sync_tick())
+    throw std::invalid_argument("drift_to_tick: tick outside [current time, next step end]");
+  if (ti > ti_current) drift_to(ti);
+}
+
 bool Engine::step_forces(StepInfo& info) {
   info = StepInfo();
   info.time = time();
   info.step = step_count;
   if (ti_current >= max_ticks) return false;
-  integertime_t ti_next = max_ticks;
-  for (std::size_t i = 0; i < p.n; ++i) ti_next = std::min(ti_next, p.ti_begin[i] + bin_ticks(p.bin[i]));
+  const integertime_t ti_next = next_sync_tick();
   const double t_prev = time();
   drift_to(ti_next);
   std::size_t n_active = 0;

@@ -473,6 +473,7 @@ class Simulation:
                     break
                 self._io_seconds = 0.0
                 w0 = _time.perf_counter()
+                self._drift_to_due_output(times)
                 ti_before = eng.ti_current
                 if self.cooling is None and self.long_range is None:
                     info = eng.step()
@@ -535,6 +536,21 @@ class Simulation:
     def _final_written(self, times: list[float], tol: float) -> bool:
         end = self.config.TimeIntegration.time_end
         return bool(times) and self._next_output >= len(times) and times[-1] >= end - tol
+
+    def _drift_to_due_output(self, times: list[float]) -> None:
+        """If the next output time falls before the end of the next step, drift every particle to
+        it (no kicks) and write the snapshot there, so outputs are at the requested times exactly
+        (to the timeline's resolution) rather than at the next step boundary."""
+        eng = self.engine
+        if not hasattr(eng, "drift_to_tick"):
+            return
+        while self._next_output < len(times):
+            ti_out = eng.tick_of_time(times[self._next_output])
+            if not eng.ti_current <= ti_out < eng.next_sync_tick:
+                return
+            eng.drift_to_tick(ti_out)
+            self.write_snapshot(self._next_output, times[self._next_output])
+            self._next_output += 1
 
     def _write_due_outputs(self, times: list[float], tol: float) -> None:
         while self._next_output < len(times) and self.engine.time >= times[self._next_output] - tol:

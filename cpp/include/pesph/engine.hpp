@@ -73,6 +73,14 @@ class Engine {
   std::vector<double> potential_all();
 
   StepInfo step();
+  /// Tick at which the next step ends (the earliest end of a particle's step).
+  integertime_t next_sync_tick() const;
+  /// Nearest tick of time t (scale factor in comoving runs).
+  integertime_t tick_of_time(double t) const;
+  /// Drift every particle (positions, predicted v, A, rho, H) to tick ti between steps, without
+  /// kicks, so that a snapshot can be written at an exact output time (GADGET practice); ti must lie
+  /// in [ti_current, next_sync_tick()]. The next step continues from there.
+  void drift_to_tick(integertime_t ti);
   /// The step in two halves, so that subgrid modules (cooling, star formation) can act on the
   /// active particles between the force computation and the kicks (GADGET-2's order):
   /// step_forces() drifts, builds the tree and computes densities and forces; step_finish() kicks,
