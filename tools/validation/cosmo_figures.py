@@ -34,7 +34,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ADIABATIC = ["adiabatic_2x32_desph", "adiabatic_2x32_pesph", "adiabatic_2x32_pesph-cd10-ac"]
+ADIABATIC = ["adiabatic_2x32_desph", "adiabatic_2x32_pesph", "adiabatic_2x32_pesph-cd10-ac",
+             "adiabatic_2x32_pesph-cd10-ac-conv"]
 
 
 def last_snapshot(run_dir):
@@ -46,7 +47,16 @@ def read_gas(path):
     with h5py.File(path, "r") as f:
         hdr = dict(f["Header"].attrs)
         g = f["PartType0"]
-        out = {k: g[k][...] for k in ("Coordinates", "Masses", "Density", "Temperature") if k in g}
+        out = {k: g[k][...] for k in ("Coordinates", "Masses", "Density", "Temperature", "PressureDensity")
+               if k in g}
+    # Temperature at the kernel density (H19 sec. 4.2; what the cooling hook uses): the snapshot's
+    # Temperature is from the scheme's thermodynamic density, which for PESPH is the entropy-weighted
+    # rhobar; a cold particle next to hot ones has rhobar >> rho (up to ~170 x measured), which
+    # inflates its u = A rhobar^(gamma-1)/(gamma-1). T_kernel = T (rho/rhobar)^(gamma-1) (DESPH: equal).
+    if "PressureDensity" in out and "Temperature" in out:
+        gamma = 5.0 / 3.0
+        out["TemperatureScheme"] = out["Temperature"]
+        out["Temperature"] = out["Temperature"] * (out["Density"] / out["PressureDensity"]) ** (gamma - 1.0)
     return out, hdr
 
 
@@ -78,9 +88,9 @@ def run_info(run_dir):
     return info
 
 
-def gas_figure(run_dir, out_png):
-    snap = last_snapshot(run_dir)
-    if snap is None:
+def gas_figure(run_dir, out_png, snap=None):
+    snap = snap or last_snapshot(run_dir)
+    if snap is None or not os.path.exists(snap):
         return None
     gas, hdr = read_gas(snap)
     box = float(np.atleast_1d(hdr["BoxSize"])[0])
@@ -139,6 +149,55 @@ def warren_corrected(snapshot, edges, min_members=20, b=0.2):
     vol = (box / 1e3) ** 3
     dlog = np.diff(edges)
     return cnt, cnt / vol / dlog, np.sqrt(np.maximum(cnt, 1)) / vol / dlog
+
+
+def preset_comparison(runs, out_png, snap_name="snapshot_0003.hdf5"):
+    """Mass-weighted PDFs of T and of rho/<rho> of the gas in the three presets at one redshift."""
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4))
+    out = {}
+    for name, col in zip(ADIABATIC, ("C0", "C3", "C2", "C1")):
+        snap = os.path.join(runs, name, snap_name)
+        if not os.path.exists(snap):
+            continue
+        gas, hdr = read_gas(snap)
+        box = float(np.atleast_1d(hdr["BoxSize"])[0])
+        m = gas["Masses"]
+        delta = gas["Density"] / (m.sum() / box**3)
+        T = np.maximum(gas["Temperature"], 1e-3)
+        z = float(hdr["Redshift"])
+        lab = f"{name.replace('adiabatic_2x32_', '')} (z={z:.2f})"
+        bins = np.linspace(-3, 8, 111)
+        h, e = np.histogram(np.log10(T), bins=bins, weights=m / m.sum())
+        ax0.step(e[1:], h / np.diff(e), color=col, label=lab)
+        bins = np.linspace(-1.5, 4.5, 121)
+        h, e = np.histogram(np.log10(delta), bins=bins, weights=m / m.sum())
+        ax1.step(e[1:], h / np.diff(e), color=col, label=lab)
+        Ts = gas.get("TemperatureScheme", T)
+        out[name] = {"z": z, "mass_fraction_T_gt_1e5K": float(m[T > 1e5].sum() / m.sum()),
+                     "mass_fraction_T_gt_1e5K_scheme_density": float(m[Ts > 1e5].sum() / m.sum()),
+                     "median_T_at_mean_density": float(np.median(T[np.abs(np.log10(delta)) < 0.2])),
+                     "mass_fraction_T_gt_1e6K": float(m[T > 1e6].sum() / m.sum()),
+                     "mass_weighted_mean_T": float((m * T).sum() / m.sum()),
+                     "mass_fraction_delta_gt_100": float(m[delta > 100].sum() / m.sum()),
+                     "mass_fraction_delta_gt_1e3": float(m[delta > 1e3].sum() / m.sum()),
+                     "max_overdensity": float(delta.max()),
+                     "median_T_hot_dense": float(np.median(T[delta > 100])) if np.any(delta > 100) else None}
+    if not out:
+        plt.close(fig)
+        return None
+    ax0.set_xlabel("log$_{10}$ T [K]")
+    ax0.set_ylabel("dm/m / dlog T")
+    ax0.set_yscale("log")
+    ax0.set_ylim(1e-3, 2)
+    ax1.set_xlabel(r"log$_{10}$ $\rho_{\rm gas}/\langle\rho_{\rm gas}\rangle$")
+    ax1.set_ylabel("dm/m / dlog rho")
+    ax1.set_yscale("log")
+    ax1.set_ylim(1e-4, 3)
+    ax0.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out
 
 
 def hmf_figure(json_path, out_png):
@@ -297,6 +356,15 @@ def igm_figure(run_dir, out_png):
                              "median_T_at_mean_density_K": float(np.median(T[np.abs(np.log10(delta)) < 0.1]))
                              if np.any(np.abs(np.log10(delta)) < 0.1) else None,
                              "mass_fraction_T_lt_1e5_delta_lt_10": float(m[(T < 1e5) & (delta < 10)].sum() / m.sum())}
+    for snap in snaps:  # the fit at every output redshift
+        gas, hdr = read_gas(snap)
+        z = float(hdr["Redshift"])
+        if f"z={z:.2f}" in res:
+            continue
+        box = float(np.atleast_1d(hdr["BoxSize"])[0])
+        m = gas["Masses"]
+        res[f"z={z:.2f}"] = {"snapshot": snap, "fit": fit_trho(gas["Density"] / (m.sum() / box**3),
+                                                                gas["Temperature"], m)}
     fig.tight_layout()
     fig.savefig(out_png, dpi=90)
     plt.close(fig)
@@ -317,9 +385,16 @@ def main(argv=None):
     for name in ADIABATIC:
         d = os.path.join(a.runs, name)
         if os.path.isdir(d):
-            r = gas_figure(d, os.path.join(a.figures, f"cosmo_gas_{name.replace('adiabatic_2x32_', '')}.png"))
+            tag = name.replace("adiabatic_2x32_", "")
+            r = gas_figure(d, os.path.join(a.figures, f"cosmo_gas_{tag}.png"))
             if r:
                 result["gas"][name] = r
+            # common redshift of all presets: z = 1 (snapshot 3 of adiabatic_2x32.yml)
+            r1 = gas_figure(d, os.path.join(a.figures, f"cosmo_gas_{tag}_z1.png"),
+                            os.path.join(d, "snapshot_0003.hdf5"))
+            if r1:
+                result["gas"][name + "@z1"] = r1
+    result["preset_comparison_z1"] = preset_comparison(a.runs, os.path.join(a.figures, "cosmo_presets_z1.png"))
     dm = os.path.join(a.runs, "dmonly_48")
     result["hmf"] = hmf_figure(os.path.join(dm, "hmf.json"), os.path.join(a.figures, "cosmo_hmf_dm48.png"))
     result["power"] = power_figure(os.path.join(dm, "power_final.json"), os.path.join(dm, "power_ics.json"),

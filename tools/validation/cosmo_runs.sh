@@ -4,9 +4,11 @@
 #
 #   bash tools/validation/cosmo_runs.sh [STEP ...]
 #
-# STEPs (default: ics adiabatic-desph dmonly adiabatic-pesph adiabatic-pesph-cd10-ac cooling analyse figures):
+# STEPs (default: ics adiabatic-desph dmonly adiabatic-pesph adiabatic-pesph-cd10-ac adiabatic-cd10ac-conv cooling
+#        analyse figures):
 #   ics                       all IC files under runs/ics/
 #   adiabatic-<preset>        examples/cosmo/adiabatic_2x32.yml with --preset desph|pesph|pesph-cd10-ac
+#   adiabatic-cd10ac-conv     examples/cosmo/adiabatic_2x32_cd10ac.yml (pesph-cd10-ac + cd10_convergent_only, as H19)
 #   adiabatic64-<preset>      examples/cosmo/adiabatic_2x64.yml (not run for the write-up; ~8x the 2x32^3 cost)
 #   dmonly                    examples/cosmo/dmonly_48.yml (the box of the write-up)
 #   dmonly64                  examples/cosmo/dmonly_64.yml (~ 25-35 min on 2 cores; not run to the end)
@@ -49,7 +51,7 @@ PYEOF
 }
 
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(ics adiabatic-desph dmonly adiabatic-pesph adiabatic-pesph-cd10-ac cooling analyse figures)
+[ ${#steps[@]} -eq 0 ] && steps=(ics adiabatic-desph dmonly adiabatic-pesph adiabatic-pesph-cd10-ac adiabatic-cd10ac-conv cooling analyse figures)
 for step in "${steps[@]}"; do
   case $step in
     ics)
@@ -67,6 +69,10 @@ for step in "${steps[@]}"; do
       preset=${step#adiabatic-}; yml=examples/cosmo/adiabatic_2x32.yml
       [ -n "${ZEND_PESPH:-}" ] && yml=$(yml_with_end "$yml" "$ZEND_PESPH")
       run_box "adiabatic_2x32_$preset" "$yml" --preset "$preset" ;;
+    adiabatic-cd10ac-conv)
+      yml=examples/cosmo/adiabatic_2x32_cd10ac.yml
+      [ -n "${ZEND_PESPH:-}" ] && yml=$(yml_with_end "$yml" "$ZEND_PESPH")
+      run_box adiabatic_2x32_pesph-cd10-ac-conv "$yml" ;;
     adiabatic64-*)
       preset=${step#adiabatic64-}
       run_box "adiabatic_2x64_$preset" examples/cosmo/adiabatic_2x64.yml --preset "$preset" ;;
