@@ -35,7 +35,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 ADIABATIC = ["adiabatic_2x32_desph", "adiabatic_2x32_pesph", "adiabatic_2x32_pesph-cd10-ac",
-             "adiabatic_2x32_pesph-cd10-ac-conv"]
+             "adiabatic_2x32_pesph-cd10-ac-conv", "adiabatic_2x32_pesph-cd10-conv-noac"]
 
 
 def last_snapshot(run_dir):
@@ -155,7 +155,7 @@ def preset_comparison(runs, out_png, snap_name="snapshot_0003.hdf5"):
     """Mass-weighted PDFs of T and of rho/<rho> of the gas in the three presets at one redshift."""
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4))
     out = {}
-    for name, col in zip(ADIABATIC, ("C0", "C3", "C2", "C1")):
+    for name, col in zip(ADIABATIC, ("C0", "C3", "C2", "C1", "C4")):
         snap = os.path.join(runs, name, snap_name)
         if not os.path.exists(snap):
             continue
