@@ -73,6 +73,7 @@ Restarts:
 
 Tree:
   leaf_size: 32               # particles per tree leaf / active group (32: fastest measured, docs/performance.md)
+  rebuild_fraction: 0.1       # full tree rebuild once the particle updates since the last exceed this fraction of N; refresh bounds in between (GADGET TreeDomainUpdateFrequency); 0: every step
 
 Gravity:                      # docs/gravity.md
   enabled: false              # switch self-gravity on (needed for dark matter particles); TreePM in periodic boxes, tree alone otherwise

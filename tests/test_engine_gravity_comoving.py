@@ -107,25 +107,38 @@ def total_energy(e):
     return kin + pot + th, kin, pot
 
 
-def test_plummer_sphere_conserves_energy_with_individual_steps():
+def _plummer_run(err_tol):
     n = 400
     pos, vel = plummer(n)
     p = params(periodic=False, time_end=6.0)
     p.gravity, p.G = True, 1.0
     p.softening = [0.02] * 6
-    # measured |dE/E|: 3.3e-3 at eta 0.02, 4.9e-4 at eta 0.005 (second order in dt), 7e-6 with
-    # one global step of 0.0125
     p.eta_acc, p.dt_max = 0.005, 0.05
+    p.grav_err_tol, p.grav_theta = err_tol, 0.3
     e = make(p, pos, vel, np.full(n, 1.0 / n), np.zeros(n), types=np.ones(n))
     E0, K0, W0 = total_energy(e)
     assert E0 == pytest.approx(-3 * np.pi / 64, rel=0.15)  # sampling noise of a 400-body sphere
     assert len(np.unique(e.timebin)) > 1  # individual steps in use
     e.run_until(6.0)  # ~ 4 crossing times
     E1, K1, W1 = total_energy(e)
-    assert abs(E1 / E0 - 1) < 1.5e-3
-    mom = np.sum(np.array(e.mass)[:, None] * np.array(e.vel), axis=0)
-    assert np.abs(mom).max() < 1e-3 * np.sum(np.array(e.mass) * np.linalg.norm(np.array(e.vel), axis=1))
-    assert 2 * K1 / abs(W1) == pytest.approx(1.0, abs=0.15)  # stays virialised
+    m, v = np.array(e.mass), np.array(e.vel)
+    mom = np.abs(np.sum(m[:, None] * v, axis=0)).max() / np.sum(m * np.linalg.norm(v, axis=1))
+    return abs(E1 / E0 - 1), mom, 2 * K1 / abs(W1)
+
+
+def test_plummer_sphere_conserves_energy_with_individual_steps():
+    # Default opening tolerance (0.005): measured |dE/E| = 7.2e-4 and a momentum drift of 1.0e-3 of
+    # sum m|v| (tree forces are not pairwise antisymmetric; GADGET behaves the same). A 100x tighter
+    # tolerance removes the tree part: momentum 6.6e-5, and |dE/E| = 4.9e-4 is then the time
+    # integration error alone (eta 0.005; 3.3e-3 at eta 0.02: second order in dt), the same as with
+    # direct summation.
+    dE, mom, virial = _plummer_run(0.005)
+    assert dE < 1.5e-3
+    assert mom < 2e-3
+    assert virial == pytest.approx(1.0, abs=0.15)  # stays virialised
+    dE, mom, virial = _plummer_run(5e-5)
+    assert dE < 1e-3
+    assert mom < 2e-4
 
 
 def test_evrard_collapse_conserves_total_energy():

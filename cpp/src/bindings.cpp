@@ -103,7 +103,7 @@ NB_MODULE(_engine, m) {
       PARAM(alpha_max) PARAM(visc_decay_length) PARAM(visc_source) PARAM(cd10_convergent_only)
       PARAM(conduction) PARAM(alpha_cond) PARAM(courant) PARAM(eta_acc) PARAM(dt_max) PARAM(dt_min)
       PARAM(limiter) PARAM(limiter_bins) PARAM(time_begin) PARAM(time_end) PARAM(periodic)
-      PARAM(box_size) PARAM(leaf_size) PARAM(density_contrast_limit)
+      PARAM(box_size) PARAM(leaf_size) PARAM(density_contrast_limit) PARAM(tree_rebuild_fraction)
       PARAM(gravity) PARAM(G) PARAM(softening) PARAM(softening_max_physical) PARAM(grav_theta)
       PARAM(grav_err_tol) PARAM(long_range) PARAM(r_split) PARAM(r_cut_factor)
       PARAM(comoving) PARAM(omega_m) PARAM(omega_lambda) PARAM(omega_r) PARAM(hubble0)
@@ -263,6 +263,20 @@ NB_MODULE(_engine, m) {
              d["ti_current"] = e.ti_current;
              d["step_count"] = e.step_count;
              d["ti_pm_begin"] = e.ti_pm_begin;
+             d["updates_since_rebuild"] = e.updates_since_rebuild;
+             // The tree topology (the particle order is in the arrays): a restart continues with
+             // the same hierarchy between full rebuilds, bit for bit.
+             {
+               const auto& nd = e.tree.nodes;
+               std::vector<std::int64_t> topo(4 * nd.size());
+               for (std::size_t k = 0; k < nd.size(); ++k) {
+                 topo[4 * k] = nd[k].first; topo[4 * k + 1] = nd[k].count;
+                 topo[4 * k + 2] = nd[k].child_first; topo[4 * k + 3] = nd[k].n_children;
+               }
+               d["tree_topology"] = copy_to_numpy(topo.data(), nd.size(), 4);
+               std::vector<std::int64_t> lv(e.tree.leaves.begin(), e.tree.leaves.end());
+               d["tree_leaves"] = copy_to_numpy(lv.data(), lv.size(), 1);
+             }
              d["pm_initialised"] = e.pm_initialised;
              d["n"] = e.p.n;
              return d;
@@ -285,7 +299,25 @@ NB_MODULE(_engine, m) {
                     if (state.contains("pm_initialised")) e->pm_initialised = nb::cast<bool>(state["pm_initialised"]);
                     // The tree is rebuilt at the start of every step; rebuild it now too so that
                     // diagnostics that walk it work before the first step.
-                    e->tree.build(e->p, e->prm);
+                    if (state.contains("updates_since_rebuild"))
+                      e->updates_since_rebuild = nb::cast<long long>(state["updates_since_rebuild"]);
+                    if (state.contains("tree_topology") && state.contains("tree_leaves")) {
+                      auto topo = nb::cast<nb::ndarray<const std::int64_t, nb::c_contig, nb::device::cpu>>(state["tree_topology"]);
+                      auto lv = nb::cast<nb::ndarray<const std::int64_t, nb::c_contig, nb::device::cpu>>(state["tree_leaves"]);
+                      const std::size_t nn = topo.ndim() == 2 ? topo.shape(0) : 0;
+                      e->tree.nodes.assign(nn, pesph::TreeNode());
+                      for (std::size_t k = 0; k < nn; ++k) {
+                        auto& nd = e->tree.nodes[k];
+                        nd.first = std::uint32_t(topo.data()[4 * k]); nd.count = std::uint32_t(topo.data()[4 * k + 1]);
+                        nd.child_first = std::int32_t(topo.data()[4 * k + 2]); nd.n_children = std::int32_t(topo.data()[4 * k + 3]);
+                        if (std::size_t(nd.first) + nd.count > n || nd.child_first >= std::int32_t(nn))
+                          throw std::invalid_argument("restart state: inconsistent tree topology");
+                      }
+                      e->tree.leaves.assign(lv.data(), lv.data() + lv.size());
+                      e->tree.refresh(e->p, e->prm);
+                    } else {
+                      e->tree.build(e->p, e->prm);
+                    }
                     e->set_epoch(e->ti_current);
                     return e;
                   })

@@ -222,9 +222,18 @@ std::vector<std::int32_t> Engine::active_leaves() const {
   return out;
 }
 
-void Engine::rebuild_tree() {
+void Engine::rebuild_tree(bool force) {
   Timer t(timers, "tree");
-  tree.build(p, prm);
+  // Morton sort + build only when enough particles have moved through steps since the last
+  // build; otherwise keep the order and refresh the bounds (steps with few active particles in
+  // deep time bins would otherwise be dominated by sorting and permuting all N particles).
+  if (force || tree.nodes.empty() ||
+      double(updates_since_rebuild) > prm.tree_rebuild_fraction * double(p.n)) {
+    tree.build(p, prm);
+    updates_since_rebuild = 0;
+  } else {
+    tree.refresh(p, prm);
+  }
 }
 
 void Engine::update_thermo(std::size_t i) {
@@ -411,7 +420,8 @@ bool Engine::step_forces(StepInfo& info) {
     n_active += p.active[i];
   }
   std::copy(p.div_v.begin(), p.div_v.end(), p.div_v_prev.begin());
-  rebuild_tree();
+  updates_since_rebuild += (long long)n_active;
+  rebuild_tree(false);
   {
     Timer t(timers, "density");
     info.h_iterations = density(false);

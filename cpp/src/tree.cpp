@@ -1,5 +1,6 @@
 // Morton ordering, in-place permutation of the particle arrays, and the octree.
 #include <algorithm>
+#include <functional>
 #include <cmath>
 #include <numeric>
 
@@ -14,16 +15,22 @@ void Particles::resize(std::size_t count) {
 
 void Particles::permute(const std::vector<std::uint32_t>& new_order) {
   // Gather into a scratch buffer and copy back, so the arrays' storage never moves (Python holds
-  // zero-copy views of it).
+  // zero-copy views of it). One parallel region over the arrays (each thread permutes whole
+  // arrays): a region per array costs a barrier each, which on an oversubscribed machine can take
+  // a scheduler time slice.
+  std::vector<std::function<void()>> jobs;
   for_each_array([&](const char*, auto& v, int dim) {
-    using T = typename std::decay_t<decltype(v)>::value_type;
-    std::vector<T> tmp(v.size());
-    const std::size_t count = new_order.size();
-#pragma omp parallel for schedule(static)
-    for (std::size_t k = 0; k < count; ++k)
-      for (int d = 0; d < dim; ++d) tmp[k * dim + d] = v[std::size_t(new_order[k]) * dim + d];
-    std::copy(tmp.begin(), tmp.end(), v.begin());
+    jobs.emplace_back([&v, dim, &new_order]() {
+      using T = typename std::decay_t<decltype(v)>::value_type;
+      std::vector<T> tmp(v.size());
+      const std::size_t count = new_order.size();
+      for (std::size_t k = 0; k < count; ++k)
+        for (int d = 0; d < dim; ++d) tmp[k * dim + d] = v[std::size_t(new_order[k]) * dim + d];
+      std::copy(tmp.begin(), tmp.end(), v.begin());
+    });
   });
+#pragma omp parallel for schedule(dynamic, 1)
+  for (std::size_t j = 0; j < jobs.size(); ++j) jobs[j]();
 }
 
 namespace {
@@ -152,6 +159,12 @@ void Tree::compute_bounds(const Particles& p, std::int32_t node) {
     me.h_max = std::max(me.h_max, ch.h_max);
     me.n_gas += ch.n_gas;
   }
+}
+
+void Tree::refresh(const Particles& p, const EngineParams& prm) {
+  periodic = prm.periodic;
+  box = prm.box_size;
+  if (!nodes.empty()) compute_bounds(p, 0);
 }
 
 void Tree::update_h_max(const Particles& p) {

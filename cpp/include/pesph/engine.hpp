@@ -67,6 +67,8 @@ class Engine {
   /// Set the long-range acceleration of every particle (comoving -grad phi_long, N x 3).
   void set_long_range_acc(const std::vector<double>& acc);
   integertime_t ti_pm_begin = 0;
+  /// Particle updates since the last full tree rebuild (state: restarts rebuild identically).
+  long long updates_since_rebuild = 0;
   bool pm_initialised = false;
   /// Potentials of all particles from the tree at the current positions (isolated gravity
   /// diagnostics; short-range only with TreePM). Does not change the integration state.
@@ -111,7 +113,7 @@ class Engine {
 
  private:
   // phases (density.cpp, force.cpp, timestep.cpp, engine.cpp)
-  void rebuild_tree();
+  void rebuild_tree(bool force = true);
   void gravity_forces(bool all, bool barnes_hut);
   void update_dpdt();                     ///< dw/dt of every particle (CD10 estimator, criteria)
   void kick(std::size_t i, double ti0, double ti1);  ///< v and A over [ti0, ti1] with i's rates

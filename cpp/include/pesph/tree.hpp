@@ -57,6 +57,10 @@ class Tree {
   }
   /// Recompute h_max bottom-up after the density loop changed H.
   void update_h_max(const Particles& p);
+  /// Keep the node hierarchy and particle order, recompute every node's tight bounds, h_max and
+  /// gas count from the current positions (O(N); "drifting the tree" between full rebuilds, as
+  /// GADGET does). Any hierarchy stays correct for the searches; a stale one only costs speed.
+  void refresh(const Particles& p, const EngineParams& prm);
 
   /// Squared distance between two boxes (minimum image in periodic boxes).
   inline double box_dist2(const std::array<double, 3>& alo, const std::array<double, 3>& ahi,

@@ -185,6 +185,10 @@ class Tree:
     """Neighbour tree."""
 
     leaf_size: int = param(32, "particles per tree leaf / active group (32: fastest measured, docs/performance.md)", ge=1)
+    rebuild_fraction: float = param(0.1, "full tree rebuild (Morton sort) once the particle "
+                                         "updates since the last exceed this fraction of N; "
+                                         "refresh the bounds in between (GADGET's "
+                                         "TreeDomainUpdateFrequency); 0: rebuild every step", ge=0)
 
 
 @dataclass
