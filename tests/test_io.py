@@ -319,3 +319,26 @@ def test_describe_snapshot_ic_restart(tmp_path):
     assert "pos" in r_text and "(10, 3)" in r_text
     with pytest.raises(InputError, match="not found"):
         describe(tmp_path / "missing.hdf5")
+
+
+def test_kernel_temperature_is_the_desph_temperature_and_differs_for_pesph():
+    from pesph import _engine
+    from pesph.config.sections import Units
+    from pesph.io import particles_from_engine
+
+    rng = np.random.default_rng(5)
+    g = (np.arange(8) + 0.5) / 8
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    u = np.where(pos[:, 0] < 0.5, 1.0, 50.0) * rng.uniform(0.9, 1.1, len(pos))
+    out = {}
+    for form, kern, nn in (("density-entropy", "cubic", 32), ("pressure-entropy", "quintic", 64)):
+        p = _engine.EngineParams()
+        p.formulation, p.kernel, p.n_ngb, p.periodic, p.box_size = form, kern, nn, True, [1, 1, 1]
+        e = _engine.Engine(p, pos, np.zeros_like(pos), np.full(len(pos), 1 / len(pos)), u,
+                           np.zeros(len(pos)), np.arange(len(pos), dtype=np.uint64))
+        out[form] = particles_from_engine(e, ["Temperature", "KernelTemperature"], 5 / 3, 0.6, Units())
+    d = out["density-entropy"]
+    np.testing.assert_allclose(d["KernelTemperature"], d["Temperature"], rtol=1e-12)
+    q = out["pressure-entropy"]
+    ratio = q["KernelTemperature"] / q["Temperature"]
+    assert ratio.min() < 0.9 and ratio.max() > 1.05  # cold side hotter, hot side colder in u

@@ -78,6 +78,9 @@ SNAPSHOT_FIELDS: dict[str, FieldSpec] = {
                                   "-grad phi (tree + PM; comoving -grad_x phi_c in cosmological runs)"),
     "Potential": FieldSpec(None, L=2, t=-2, description="Gravitational potential per unit mass "
                            "(tree part; comoving phi_c in cosmological runs)"),
+    "KernelTemperature": FieldSpec(None, T=1, description="Temperature from the kernel density, "
+                                   "u_k = A rho^(gamma-1)/(gamma-1) (what H19 sec. 4.2 uses for "
+                                   "cooling and phase diagrams; equals Temperature for DESPH)"),
     "Temperature": FieldSpec(None, T=1, description="Temperature (gamma - 1) u mu m_p / k_B "
                                                     "for the run's mean molecular weight"),
 }

@@ -111,6 +111,13 @@ def particles_from_engine(engine, fields: list[str] | None, gamma: float, mu: fl
     _gravity_fields(engine, names, sel, out)
     if "Temperature" in names:
         out["Temperature"] = temperature(out["InternalEnergy"], gamma, mu, units)
+    if "KernelTemperature" in names:
+        # PESPH's u comes from the entropy-weighted density; next to hot gas that overstates the
+        # temperature of cold particles (rhobar/rho up to ~100), so phase diagrams want this one.
+        a = float(getattr(engine, "scale_factor", 1.0))
+        A = np.asarray(engine.entropy)[sel]
+        rho_phys = np.asarray(engine.density)[sel] / a**3
+        out["KernelTemperature"] = temperature(A * rho_phys ** (gamma - 1.0) / (gamma - 1.0), gamma, mu, units)
     return out
 
 
