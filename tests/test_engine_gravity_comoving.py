@@ -187,3 +187,26 @@ def test_collisionless_particles_are_not_sph_neighbours():
     assert np.all(rho_m[t_m == 1] == 0.0)
     with pytest.raises(ValueError, match="need gravity"):
         make(pg, pos, np.zeros_like(pos), np.full(len(pos), 1.0), np.ones(len(pos)), types)
+
+
+def test_cd10_divergence_rate_in_comoving_coordinates():
+    """CD10's d(div v)/dt with the Hubble flow: a ball of gas at rest in physical coordinates
+    (w = -a^2 H x) has div v = 0; with dw/dt = 0 its d(div v)/dt is 3 (dH/dt + H^2), from
+    d/dt tr(grad_x w)/a^2 at fixed w (a sign or factor error in the Hubble terms shows here)."""
+    g = (np.arange(16) - 7.5) * 10.0
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pos = pos[np.linalg.norm(pos, axis=1) < 75.0]
+    n = len(pos)
+    p = comoving_params(a0=0.5, a1=0.6, viscosity="cd10")
+    p.periodic = False
+    e0 = make(p, pos, np.zeros((n, 3)), np.ones(n), np.ones(n))  # only to read a and H
+    a, H = e0.scale_factor, e0.hubble
+    w = -a * a * H * pos
+    e = make(p, pos, w, np.ones(n), np.ones(n))
+    inner = np.linalg.norm(np.array(e.pos), axis=1) < 35.0
+    assert inner.sum() > 50
+    scale = 3.0 * H  # the size of each Hubble term
+    assert np.abs(np.array(e.div_v)[inner]).max() < 1e-8 * scale
+    Hdot = -p.hubble0**2 * 1.5 * p.omega_m / a**3  # flat LCDM, no radiation
+    expected = 3.0 * (Hdot + H * H)
+    assert np.array(e.ddivv_dt)[inner] == pytest.approx(expected, rel=1e-6)

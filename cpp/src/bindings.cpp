@@ -45,7 +45,8 @@ std::vector<T> from_array(nb::handle obj, std::size_t expected, const char* name
 
 template <class T>
 nb::object view(Engine& e, std::vector<T>& v, int dim) {
-  std::size_t shape[2] = {e.p.n, std::size_t(dim)};
+  // Arrays a run does not use are empty (particles.hpp): a view with 0 rows.
+  std::size_t shape[2] = {v.size() / std::size_t(dim), std::size_t(dim)};
   return nb::cast(nb::ndarray<nb::numpy, const T>(v.data(), dim == 1 ? 1 : 2, shape, nb::handle()),
                   nb::rv_policy::reference);
 }
@@ -229,6 +230,8 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("balsara", [](Engine& e) { return view(e, e.p.balsara, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("div_v", [](Engine& e) { return view(e, e.p.div_v, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("curl_v", [](Engine& e) { return view(e, e.p.curl_v, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("ddivv_dt", [](Engine& e) { return view(e, e.p.ddivv_dt, 1); }, nb::keep_alive<0, 1>(),
+                   "CD10 d(div v)/dt (physical; cd10 only)")
       .def_prop_ro("timebin", [](Engine& e) { return view(e, e.p.bin, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("n_eff", [](Engine& e) { return view(e, e.p.n_eff, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("v_sig", [](Engine& e) { return view(e, e.p.v_sig, 1); }, nb::keep_alive<0, 1>())
@@ -258,7 +261,7 @@ NB_MODULE(_engine, m) {
            [](Engine& e) {
              nb::dict d;
              e.p.for_each_array([&](const char* name, auto& v, int dim) {
-               d[name] = copy_to_numpy(v.data(), e.p.n, dim);
+               d[name] = copy_to_numpy(v.data(), v.size() / std::size_t(dim), dim);
              });
              d["ti_current"] = e.ti_current;
              d["step_count"] = e.step_count;
@@ -289,6 +292,7 @@ NB_MODULE(_engine, m) {
                     e->p.resize(n);
                     e->p.for_each_array([&](const char* name, auto& v, int dim) {
                       using T = typename std::decay_t<decltype(v)>::value_type;
+                      if (!e->p.uses(name)) return;  // not used by this run: stays empty
                       if (!state.contains(name))
                         throw std::invalid_argument(std::string("restart state lacks array '") + name + "'");
                       v = from_array<T>(state[name], n * std::size_t(dim), name);

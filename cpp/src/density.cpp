@@ -254,11 +254,13 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
                 const double Sab = 0.5 * (V[3 * a + b] + V[3 * b + a]) - (a == b ? divV / 3.0 : 0.0);
                 S2 += Sab * Sab;
               }
-            // CD10's linearly exact estimator replaces the SPH one. In physical terms (V_phys =
-            // V/a^2 + H I, dv/dt = (dw/dt)/a - H w/a + (a''/a) a x):
-            // d(div v)/dt = 3 dH/dt + [tr(grad_x dw/dt) - 3 H div_x w]/a^2 - tr(V V)/a^4.
+            // CD10's linearly exact estimator replaces the SPH one. In physical terms, with
+            // v = w/a + H r: V_phys = grad_r v = V/a^2 + H I and dv/dt = (dw/dt)/a + (dH/dt + H^2) r,
+            // so d(div v)/dt = div_r(dv/dt) - tr(V_phys V_phys)
+            //   = 3 dH/dt + [tr(grad_x dw/dt) - 2 H div_x w]/a^2 - tr(V V)/a^4
+            // (0 for gas at rest in physical coordinates, 3 dH/dt for the pure Hubble flow).
             p.div_v[i] = divV * ia2 + 3.0 * Hub;
-            p.ddivv_dt[i] = 3.0 * e.hubble_dot_ + ((G[0] + G[4] + G[8]) - 3.0 * Hub * divV) * ia2 - trVV * ia2 * ia2;
+            p.ddivv_dt[i] = 3.0 * e.hubble_dot_ + ((G[0] + G[4] + G[8]) - 2.0 * Hub * divV) * ia2 - trVV * ia2 * ia2;
             p.shear2[i] = S2 * ia2 * ia2;
           } else {
             p.ddivv_dt[i] = 0.0;

@@ -29,6 +29,9 @@ class Timer {
 
 Engine::Engine(const EngineParams& params) : prm(params) {
   prm.resolve();
+  p.has_gravity = prm.gravity;
+  p.has_long_range = prm.long_range;
+  p.has_cd10 = prm.viscosity_e == Viscosity::cd10;
   for (const char* k : {"tree", "density", "force", "gravity", "kick_drift", "timestep"}) timers[k] = 0.0;
   if (prm.comoving) {
     bg_.comoving = true;
@@ -87,8 +90,9 @@ void Engine::gravity_forces(bool all, bool barnes_hut) {
   compute_moments(tree, p.pos.data(), p.mass.data(), eps_.data(), moments_);
   std::vector<double> old;
   if (!barnes_hut) {
-    old.resize(3 * p.n);
-    for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] = p.gacc[k] + p.pm_acc[k];
+    old.assign(p.gacc.begin(), p.gacc.end());
+    if (prm.long_range)
+      for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] += p.pm_acc[k];
   }
   std::vector<std::uint8_t> on;
   if (all) on.assign(p.n, 1);
@@ -99,8 +103,9 @@ void Engine::gravity_forces(bool all, bool barnes_hut) {
 std::vector<double> Engine::potential_all() {
   std::vector<double> pot(p.n, 0.0);
   if (!prm.gravity) return pot;
-  std::vector<double> acc(3 * p.n, 0.0), old(3 * p.n);
-  for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] = p.gacc[k] + p.pm_acc[k];
+  std::vector<double> acc(3 * p.n, 0.0), old(p.gacc.begin(), p.gacc.end());
+  if (prm.long_range)
+    for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] += p.pm_acc[k];
   eps_.resize(p.n);
   for (std::size_t i = 0; i < p.n; ++i) {
     const int ty = std::min<int>(p.type[i], 5);
@@ -116,13 +121,19 @@ void Engine::update_dpdt() {
   // dw/dt = a^-3(gamma-1) f_hydro + (g_tree + g_PM) / a (cosmology.hpp); = the sum otherwise.
   dpdt_.resize(3 * p.n);
   const double gf = prm.comoving ? 1.0 / a_ : 1.0, hf = hfac_;
+  const bool grav = prm.gravity, lr = prm.long_range;
 #pragma omp parallel for schedule(static)
-  for (std::size_t k = 0; k < 3 * p.n; ++k) dpdt_[k] = hf * p.acc[k] + gf * (p.gacc[k] + p.pm_acc[k]);
+  for (std::size_t k = 0; k < 3 * p.n; ++k)
+    dpdt_[k] = hf * p.acc[k] + (grav ? gf * (p.gacc[k] + (lr ? p.pm_acc[k] : 0.0)) : 0.0);
 }
 
 void Engine::kick(std::size_t i, double ti0, double ti1) {
-  const double kh = factor(f_hydro, ti0, ti1), kg = factor(f_grav, ti0, ti1);
-  for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += kh * p.acc[3 * i + k] + kg * p.gacc[3 * i + k];
+  const double kh = factor(f_hydro, ti0, ti1);
+  for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += kh * p.acc[3 * i + k];
+  if (prm.gravity) {
+    const double kg = factor(f_grav, ti0, ti1);
+    for (int k = 0; k < 3; ++k) p.vel[3 * i + k] += kg * p.gacc[3 * i + k];
+  }
 }
 
 int Engine::pm_bin() const {
@@ -303,7 +314,7 @@ void Engine::initialise() {
   for (std::size_t i = 0; i < p.n; ++i) {
     p.entropy[i] = p.entropy_pred[i];
     if (!p.is_gas(i)) continue;
-    p.div_v_prev[i] = p.div_v[i];
+    if (p.has_cd10) p.div_v_prev[i] = p.div_v[i];
     update_thermo(i);
     p.v_sig[i] = 2.0 * p.csound[i];
     update_viscosity(i, 0.0);
@@ -355,6 +366,7 @@ void Engine::drift_to(integertime_t ti_new) {
   const double tn = double(ti_new);
   const double pm_mid = double(ti_pm_begin) + 0.5 * double(bin_ticks(timebin_t(pm_bin())));
   const double kpm = prm.long_range ? factor(f_grav, pm_mid, tn) : 0.0;
+  const bool grav = prm.gravity, lr = prm.long_range;
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     for (int k = 0; k < 3; ++k) {
@@ -371,9 +383,14 @@ void Engine::drift_to(integertime_t ti_new) {
     // last density evaluation with d(ln rho_c)/dt = -(div v - 3H) (linear, not exponential, so deep
     // time bins cannot run away; physics notes §6).
     const double t_mid = double(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i]));
-    const double kh = factor(f_hydro, t_mid, tn), kg = factor(f_grav, t_mid, tn);
-    for (int k = 0; k < 3; ++k)
-      p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * kh + p.gacc[3 * i + k] * kg + p.pm_acc[3 * i + k] * kpm;
+    const double kh = factor(f_hydro, t_mid, tn);
+    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * kh;
+    if (grav) {
+      const double kg = factor(f_grav, t_mid, tn);
+      for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] += p.gacc[3 * i + k] * kg;
+    }
+    if (lr)
+      for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] += p.pm_acc[3 * i + k] * kpm;
     if (!p.is_gas(i)) continue;
     p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * factor(f_entropy, t_mid, tn), 0.5 * p.entropy[i]);
     const double td = double(p.ti_density[i]);
@@ -419,7 +436,7 @@ bool Engine::step_forces(StepInfo& info) {
     p.active[i] = (p.ti_begin[i] + bin_ticks(p.bin[i]) == ti_current) ? 1 : 0;
     n_active += p.active[i];
   }
-  std::copy(p.div_v.begin(), p.div_v.end(), p.div_v_prev.begin());
+  if (p.has_cd10) std::copy(p.div_v.begin(), p.div_v.end(), p.div_v_prev.begin());
   updates_since_rebuild += (long long)n_active;
   rebuild_tree(false);
   {

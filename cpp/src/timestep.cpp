@@ -181,7 +181,8 @@ void Engine::assign_timesteps(bool pm_synced) {
     p.bin[i] = timebin_t(b);
     p.ti_begin[i] = ti_current;
     const double mid_new = now + 0.5 * double(bin_ticks(p.bin[i]));
-    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + kpm * p.pm_acc[3 * i + k];
+    for (int k = 0; k < 3; ++k)
+      p.vpred[3 * i + k] = p.vel[3 * i + k] + (prm.long_range ? kpm * p.pm_acc[3 * i + k] : 0.0);
     kick(i, now, mid_new);  // opening half-kick of the new step
     if (gas) {
       p.entropy_pred[i] = A_full;

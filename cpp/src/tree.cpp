@@ -10,7 +10,9 @@ namespace pesph {
 
 void Particles::resize(std::size_t count) {
   n = count;
-  for_each_array([&](const char*, auto& v, int dim) { v.assign(count * std::size_t(dim), {}); });
+  for_each_array([&](const char* name, auto& v, int dim) {
+    v.assign(uses(name) ? count * std::size_t(dim) : 0, {});
+  });
 }
 
 void Particles::permute(const std::vector<std::uint32_t>& new_order) {
@@ -20,6 +22,7 @@ void Particles::permute(const std::vector<std::uint32_t>& new_order) {
   // a scheduler time slice.
   std::vector<std::function<void()>> jobs;
   for_each_array([&](const char*, auto& v, int dim) {
+    if (v.empty()) return;  // an array this run does not use
     jobs.emplace_back([&v, dim, &new_order]() {
       using T = typename std::decay_t<decltype(v)>::value_type;
       std::vector<T> tmp(v.size());

@@ -68,10 +68,14 @@ def output_times(config: Config) -> list[float]:
 class _Progress:
     """Live ``\\r`` status line on a terminal, periodic log lines otherwise."""
 
-    def __init__(self, t_begin: float, t_end: float, stream=None, every_s: float = 5.0):
+    def __init__(self, t_begin: float, t_end: float, stream=None, every_s: float = 5.0,
+                 scale_factor: bool = False):
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.t_begin, self.t_end = t_begin, t_end
+        # Cosmological runs: progress and ETA in ln a (the engine's timeline variable); also z.
+        self.scale_factor = scale_factor
+        self._f = math.log if scale_factor else (lambda t: t)
+        self.t_begin, self.t_end = self._f(t_begin), self._f(t_end)
         self.every_s = 0.2 if self.tty else every_s
         self.wall0 = _time.perf_counter()
         self.sim0: float | None = None
@@ -85,11 +89,14 @@ class _Progress:
             return
         self.last = now
         wall = now - self.wall0
-        rate = (sim_time - self.sim0) / wall if wall > 0 else 0.0
-        eta = (self.t_end - sim_time) / rate if rate > 0 else math.inf
+        x, x0 = self._f(sim_time), self._f(self.sim0)
+        rate = (x - x0) / wall if wall > 0 else 0.0
+        eta = (self.t_end - x) / rate if rate > 0 else math.inf
         eta_text = "?" if not math.isfinite(eta) else f"{eta:.0f} s"
-        frac = (sim_time - self.t_begin) / (self.t_end - self.t_begin)
-        line = (f"t = {sim_time:.6g} ({100 * frac:5.1f} %)  step {step}  active {n_active}  "
+        frac = (x - self.t_begin) / (self.t_end - self.t_begin)
+        when = (f"a = {sim_time:.6g} (z = {1.0 / sim_time - 1.0:.4g})" if self.scale_factor
+                else f"t = {sim_time:.6g}")
+        line = (f"{when} ({100 * frac:5.1f} %)  step {step}  active {n_active}  "
                 f"wall {wall:.1f} s  ETA {eta_text}")
         if self.tty:
             self.stream.write("\r" + line + "\033[K")
@@ -457,7 +464,8 @@ class Simulation:
         phases = list(eng.timings())
         timing_file, timings = self._open_csv(
             "timings.csv", ["step", "time", "dt", "n_active", "wall"] + phases + ["other", "io"])
-        progress = _Progress(t_begin, ti.time_end, self.progress_stream)
+        progress = _Progress(t_begin, ti.time_end, self.progress_stream,
+                             scale_factor=cfg.Cosmology.enabled)
         totals = {k: 0.0 for k in phases + ["other", "io", "wall"]}
         restart_every = cfg.Restarts.every_wall_minutes * 60.0
         last_restart = _time.perf_counter()

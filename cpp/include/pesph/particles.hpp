@@ -73,6 +73,15 @@ struct Particles {
   std::vector<std::uint8_t> active;
 
   bool is_gas(std::size_t i) const { return type[i] == 0; }
+  /// Arrays that only some runs need are left empty otherwise (memory per particle): gravity's
+  /// (gacc, pot), the PM's (pm_acc) and CD10's (ddivv_dt, shear2, R_cd10, div_v_prev).
+  bool has_gravity = false, has_long_range = false, has_cd10 = false;
+  bool uses(const std::string& name) const {
+    if (name == "gacc" || name == "pot") return has_gravity;
+    if (name == "pm_acc") return has_long_range;
+    if (name == "ddivv_dt" || name == "shear2" || name == "R_cd10" || name == "div_v_prev") return has_cd10;
+    return true;
+  }
   void resize(std::size_t count);
   /// Apply new_order (new index k holds old particle new_order[k]) to every array, in place.
   void permute(const std::vector<std::uint32_t>& new_order);

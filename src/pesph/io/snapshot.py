@@ -123,7 +123,11 @@ def particles_from_engine(engine, fields: list[str] | None, gamma: float, mu: fl
 
 def _gravity_fields(engine, names, sel, out) -> None:
     if "GravAcceleration" in names:
-        out["GravAcceleration"] = (np.asarray(engine.grav_acc) + np.asarray(engine.pm_acc))[sel]
+        acc = np.array(engine.grav_acc)
+        pm = np.asarray(engine.pm_acc)
+        if len(pm):  # only TreePM runs hold a long-range part
+            acc += pm
+        out["GravAcceleration"] = acc[sel]
     if "Potential" in names:
         out["Potential"] = np.asarray(engine.potential)[sel]
 
