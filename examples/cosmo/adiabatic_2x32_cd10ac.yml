@@ -5,8 +5,8 @@
 # Cosmology of Huang et al. (2019) sec. 4.2: Omega_m 0.3, Omega_L 0.7, Omega_b 0.045, h 0.7,
 # n_s 0.96, sigma_8 0.8.
 #
-# Make the ICs (2LPT, written next to this file; paths below are relative to this file):
-#   pesph ic cosmo --box 25 --n 32 --gas --z-start 49 --seed 12345 --output ics_2x32_25Mpch_z49.hdf5
+# Make the ICs (2LPT; run from the repository root; the IC path below is relative to this file):
+#   pesph ic cosmo --box 25 --n 32 --gas --z-start 49 --seed 12345 --output runs/ics/ics_2x32_25Mpch_z49.hdf5
 # Run:
 #   pesph run examples/cosmo/adiabatic_2x32_cd10ac.yml --output runs/adiabatic_2x32_pesph-cd10-ac-conv --threads 2
 # tools/validation/cosmo_runs.sh does both (step adiabatic-cd10ac-conv).

@@ -4,7 +4,7 @@
 # Same ICs, softening and cosmology as adiabatic_2x32.yml.
 #
 # Make the ICs:
-#   pesph ic cosmo --box 25 --n 32 --gas --z-start 49 --seed 12345 --output ics_2x32_25Mpch_z49.hdf5
+#   pesph ic cosmo --box 25 --n 32 --gas --z-start 49 --seed 12345 --output runs/ics/ics_2x32_25Mpch_z49.hdf5
 # Run:
 #   pesph run examples/cosmo/cooling_2x32.yml --output runs/cooling_2x32_desph --threads 2
 # tools/validation/cosmo_runs.sh does both.

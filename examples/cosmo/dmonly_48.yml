@@ -2,7 +2,7 @@
 # (the seed's box size), z = 49 -> 0. Cosmology of Huang et al. (2019) sec. 4.2.
 #
 # Make the ICs (no --gas: the dark matter carries all of Omega_m):
-#   pesph ic cosmo --box 50 --n 48 --z-start 49 --seed 4242 --output ics_dm48_50Mpch_z49.hdf5
+#   pesph ic cosmo --box 50 --n 48 --z-start 49 --seed 4242 --output runs/ics/ics_dm48_50Mpch_z49.hdf5
 # Run and analyse:
 #   pesph run examples/cosmo/dmonly_48.yml --output runs/dmonly_48 --threads 2
 #   pesph analyse massfunction runs/dmonly_48/snapshot_0003.hdf5 --min-members 20
