@@ -65,3 +65,21 @@ def test_without_background_the_gas_cools_adiabatically(tmp_path):
     # Adiabatic expansion: T0 (a0/a)^2 = 100 * (0.25 * 11)^-2 = 13.22 K (measured 13.224 K); the
     # neutral gas has no free electrons for Compton heating off the CMB in ionisation equilibrium.
     assert T.mean() == pytest.approx(100.0 * (0.25 * 11.0) ** -2, rel=2e-3)
+
+
+def test_comoving_cooling_run_restarts_bit_for_bit(tmp_path):
+    ic = tmp_path / "ic.hdf5"
+    _ic(ic, 1.0 / 11.0, T0=100.0)
+    cfg = params_file(tmp_path, str(ic), TimeIntegration={"time_begin": 0.0, "time_end": 0.2, "courant": 0.2},
+                      Snapshots={"redshifts": [4.0], "delta_time": None}, Cosmology={"enabled": True},
+                      Cooling={"enabled": True, "uvb": "hm12"})
+    full = Simulation(cfg, tmp_path / "full")
+    full.run()
+    part = Simulation(cfg, tmp_path / "part")
+    assert part.run(max_steps=15)["status"] == "interrupted"
+    cont = Simulation(cfg, tmp_path / "part", restart=True)
+    cont.run()
+    with h5py.File(full.snapshots_written[-1]) as fa, h5py.File(cont.snapshots_written[-1]) as fb:
+        for name in ("InternalEnergy", "Coordinates", "Velocities"):
+            assert np.array_equal(fa["PartType0"][name][...], fb["PartType0"][name][...]), name
+    assert cont.cooling.radiated == full.cooling.radiated

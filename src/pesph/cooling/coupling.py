@@ -369,6 +369,8 @@ class ComovingCoolingHook(CoolingHook):
       (kpc/(km/s))/h, so density_to_cgs and time_to_s take the factors of h.
     """
 
+    _STATE = ("ids",)  # no mid-step bookkeeping: the restart state is the IDs and the totals
+
     def __init__(self, *args, hubble_param: float = 1.0, **kwargs):
         super().__init__(*args, **kwargs)
         self.density_to_cgs *= hubble_param**2
@@ -377,21 +379,6 @@ class ComovingCoolingHook(CoolingHook):
     def start(self, engine) -> None:
         ids = np.asarray(engine.ids, dtype=np.uint64)
         self._ids = np.sort(ids)
-        self._last = None
-
-    def get_state(self) -> dict:
-        st = {"ids": self._ids, "radiated": np.float64(self.radiated), "calls": np.int64(self.calls)}
-        if self._Z_ids is not None:
-            st.update(Z_ids=self._Z_ids, Z=self._Z)
-        return st
-
-    def set_state(self, state: dict) -> None:
-        self._ids = np.asarray(state["ids"], dtype=np.uint64)
-        self.radiated = float(state["radiated"])
-        self.calls = int(state["calls"])
-        if "Z_ids" in state:
-            self._Z_ids = np.asarray(state["Z_ids"], dtype=np.uint64)
-            self._Z = np.asarray(state["Z"], dtype=float)
         self._last = None
 
     def __call__(self, engine) -> None:
