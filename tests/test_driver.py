@@ -216,3 +216,14 @@ def test_snapshots_are_written_at_the_requested_times_exactly(tmp_path):
         with h5py.File(path) as f:
             written.append(float(f["Header"].attrs["Time"]))
     assert written == pytest.approx(times, rel=1e-12, abs=0)
+
+
+def test_gravity_without_softening_is_a_one_line_config_error(tmp_path):
+    from frontend_helpers import blast_ic, params_file
+    from pesph.driver import Simulation
+    from pesph.errors import ConfigError
+
+    ic = blast_ic(tmp_path / "ic.hdf5")
+    cfg = params_file(tmp_path, str(ic), Gravity={"enabled": True})
+    with pytest.raises(ConfigError, match=r"Gravity\.softening_gas must be > 0"):
+        Simulation(cfg, tmp_path / "out").run()

@@ -256,6 +256,14 @@ class Simulation:
                                   f"Header/Time of {ic.file})")
             # GADGET file velocities are v_pec / sqrt(a); the engine integrates w = a^2 dx/dt.
             vel = vel * self._t_begin**1.5
+        if grav.enabled:
+            # A zero softening makes the acceleration criterion's step zero: refuse it up front.
+            present = np.bincount(data["types"], minlength=6)
+            for key, has in (("softening_gas", present[0] > 0), ("softening_dm", present[1:].sum() > 0)):
+                if has and not getattr(grav, key) > 0:
+                    raise ConfigError(f"{cfg.source}: Gravity.{key} must be > 0: {ic.file} has "
+                                      f"{'gas' if key == 'softening_gas' else 'collisionless'} particles "
+                                      "and gravity is enabled")
         self._build_long_range(data)
         params = self._engine_params(self._box)
         h = data["h"].copy()
