@@ -95,7 +95,8 @@ def _cmd_analyse(args) -> int:
         from .power import LinearPower
 
         res = power_spectrum(pos / 1e3, mass, box / 1e3, n_mesh=args.n_mesh, n_bins=args.n_bins,
-                             subtract_shot_noise=not args.no_shot_noise, workers=args.workers)
+                             subtract_shot_noise=not args.no_shot_noise, workers=args.workers,
+                             log_bins=not args.linear_bins)
         ok = res["n_modes"] > 0
         lin = LinearPower(model=args.power_model)(res["k"][ok], z)
         result.update(k_h_mpc=res["k"][ok].tolist(), power_mpc3_h3=res["power"][ok].tolist(),
@@ -167,6 +168,9 @@ def register(subparsers) -> None:
     an.add_argument("--n-mesh", type=int, default=64)
     an.add_argument("--n-bins", type=int, default=12)
     an.add_argument("--no-shot-noise", action="store_true", help="do not subtract shot noise")
+    an.add_argument("--linear-bins", action="store_true",
+                    help="power: linear k bins (default: logarithmic; a wide first linear bin biases "
+                         "the comparison with linear theory at low k)")
     an.add_argument("--workers", type=int, default=1)
     an.add_argument("--power-model", default="auto", choices=["auto", "camb", "eh98", "eh98-nowiggle"],
                     help="linear P(k) drawn for comparison")
