@@ -234,3 +234,29 @@ def test_bookkeeping_with_several_time_bins(tmp_path):
     assert min(n_active) < len(pos)                  # not all particles on one step
     assert s["radiated"][-1] > 0.8 * s["total"][0]
     assert np.abs(s["rel_energy_error"]).max() < 3e-3
+
+
+def test_hook_cools_gas_and_leaves_collisionless_particles_alone():
+    """Gas + dark matter with self-gravity: only gas particles are cooled (no errors from DM)."""
+    model = CoolingModel(CoolingConfig(uvb="none"))
+    pos = lattice(6, box=3.0)
+    n = len(pos)
+    dm = (pos + 0.25) % 3.0
+    p = params("density-entropy", "cubic", 32, box=3.0, periodic=False, time_end=1e-3)
+    p.gravity = True
+    p.softening = [0.05] * 6
+    allpos = np.concatenate([pos, dm])
+    types = np.r_[np.zeros(n), np.ones(n)].astype(np.uint8)
+    m = np.full(2 * n, 1e-3)
+    u = np.full(2 * n, u_from_T(1e6, 0.6) / UV**2)
+    e = _engine.Engine(p, allpos, np.zeros_like(allpos), m, u, np.zeros(2 * n),
+                       np.arange(2 * n, dtype=np.uint64), types)
+    hook = CoolingHook(model, UL, UM, UV)
+    hook.start(e)
+    u0 = np.array(e.u)[np.array(e.type) == 0].mean()
+    for _ in range(3):
+        e.step(hook)
+        hook.after_step(e)
+    t = np.array(e.type)
+    assert np.all(np.array(e.u)[t == 1] == 0.0)
+    assert np.array(e.u)[t == 0].mean() < u0  # the gas cooled

@@ -251,7 +251,7 @@ class CoolingHook:
         if not hasattr(self, "_ids"):
             self.start(engine)
         self.calls += 1
-        active = np.flatnonzero(np.asarray(engine.active))
+        active = _active_gas(engine)
         self.last_radiated = 0.0
         if active.size == 0:
             return
@@ -299,7 +299,7 @@ class CoolingHook:
             self._last = None
             return
         slot, C_new, m_e, dt_old = pending
-        active = np.flatnonzero(np.asarray(engine.active))
+        active = _active_gas(engine)
         if not np.array_equal(self._slots(np.asarray(engine.ids)[active]), slot):
             raise RuntimeError("CoolingHook.after_step: the active particles differ from those "
                                "the hook cooled (call it right after engine.step(hook))")
@@ -352,6 +352,11 @@ class CoolingHook:
         return -float(np.sum(E))
 
 
+def _active_gas(engine) -> np.ndarray:
+    """Indices of the engine's active gas particles (collisionless particles are never cooled)."""
+    return np.flatnonzero(np.asarray(engine.active) & (np.asarray(engine.type) == 0))
+
+
 class ComovingCoolingHook(CoolingHook):
     """Cooling in comoving runs (issue 5 on top of issue 4's comoving engine).
 
@@ -386,7 +391,7 @@ class ComovingCoolingHook(CoolingHook):
             self.start(engine)
         self.calls += 1
         self.last_radiated = 0.0
-        active = np.flatnonzero(np.asarray(engine.active) & (np.asarray(engine.type) == 0))
+        active = _active_gas(engine)
         if active.size == 0:
             return
         a = float(engine.time)
