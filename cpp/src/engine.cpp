@@ -79,15 +79,20 @@ GravityParams Engine::gravity_params() const {
   return gp;
 }
 
-void Engine::gravity_forces(bool all, bool barnes_hut) {
-  if (!prm.gravity) return;
-  Timer t(timers, "gravity");
+void Engine::prepare_gravity() {
+  // Softening of each particle at this epoch and the node multipoles at the current positions.
   eps_.resize(p.n);
   for (std::size_t i = 0; i < p.n; ++i) {
     const int ty = std::min<int>(p.type[i], 5);
     eps_[i] = std::min(prm.softening[ty], prm.softening_max_physical[ty] / a_);
   }
   compute_moments(tree, p.pos.data(), p.mass.data(), eps_.data(), moments_);
+}
+
+void Engine::gravity_forces(bool all, bool barnes_hut) {
+  if (!prm.gravity) return;
+  Timer t(timers, "gravity");
+  prepare_gravity();
   std::vector<double> old;
   if (!barnes_hut) {
     old.assign(p.gacc.begin(), p.gacc.end());
@@ -106,12 +111,7 @@ std::vector<double> Engine::potential_all() {
   std::vector<double> acc(3 * p.n, 0.0), old(p.gacc.begin(), p.gacc.end());
   if (prm.long_range)
     for (std::size_t k = 0; k < 3 * p.n; ++k) old[k] += p.pm_acc[k];
-  eps_.resize(p.n);
-  for (std::size_t i = 0; i < p.n; ++i) {
-    const int ty = std::min<int>(p.type[i], 5);
-    eps_[i] = std::min(prm.softening[ty], prm.softening_max_physical[ty] / a_);
-  }
-  compute_moments(tree, p.pos.data(), p.mass.data(), eps_.data(), moments_);
+  prepare_gravity();
   tree_gravity(tree, moments_, p.pos.data(), p.mass.data(), eps_.data(), nullptr, old.data(),
                gravity_params(), acc.data(), pot.data());
   return pot;

@@ -114,6 +114,7 @@ class Engine {
  private:
   // phases (density.cpp, force.cpp, timestep.cpp, engine.cpp)
   void rebuild_tree(bool force = true);
+  void prepare_gravity();                 ///< per-particle softening + node multipoles
   void gravity_forces(bool all, bool barnes_hut);
   void update_dpdt();                     ///< dw/dt of every particle (CD10 estimator, criteria)
   void kick(std::size_t i, double ti0, double ti1);  ///< v and A over [ti0, ti1] with i's rates
