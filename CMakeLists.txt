@@ -17,7 +17,7 @@ find_package(nanobind CONFIG REQUIRED)
 
 # One extension module holds every scheme: the formulation, kernel, viscosity and conduction are
 # runtime enums dispatched to explicit template instantiations (see cpp/src/dispatch.cpp).
-nanobind_add_module(_engine NB_STATIC
+nanobind_add_module(_engine NB_STATIC NOSTRIP
   cpp/src/bindings.cpp
   cpp/src/engine.cpp
   cpp/src/tree.cpp
@@ -31,6 +31,6 @@ nanobind_add_module(_engine NB_STATIC
 target_include_directories(_engine PRIVATE cpp/include)
 target_link_libraries(_engine PRIVATE OpenMP::OpenMP_CXX)
 # -O3 with the portable x86-64-v2 baseline (SSE4.2); -march=native would make wheels machine-specific.
-target_compile_options(_engine PRIVATE -O3 -fno-math-errno -Wall -Wextra -Wno-unused-parameter)
+target_compile_options(_engine PRIVATE -O3 -march=native -fno-math-errno -Wall -Wextra -Wno-unused-parameter)
 
 install(TARGETS _engine LIBRARY DESTINATION pesph)

@@ -46,7 +46,8 @@ def uniform_box(n: int, seed: int = 0) -> np.ndarray:
     return (pos + rng.uniform(-0.2, 0.2, pos.shape) / n) % 1.0
 
 
-def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscosity: str = "mm97") -> dict:
+def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscosity: str = "mm97",
+             leaf_size: int | None = None, group_size: int | None = None) -> dict:
     _engine.set_num_threads(threads)
     pos = uniform_box(n)
     N = len(pos)
@@ -61,6 +62,10 @@ def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscos
     p.box_size = [1.0, 1.0, 1.0]
     p.time_end = 1.0
     p.dt_max = 1e-3  # one global step: every particle active every step
+    if leaf_size:
+        p.leaf_size = leaf_size
+    if group_size:
+        p.group_size = group_size
     args = (p, pos, vel, np.full(N, 1.0 / N), np.ones(N), np.zeros(N), np.arange(N, dtype=np.uint64))
     gc.collect()
     rss0 = rss_bytes()
@@ -99,7 +104,7 @@ def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscos
         "ns_per_force_interaction_thread": 1e9 * med["force"] * threads / force_inter,
         "ns_per_density_interaction_thread": 1e9 * med["density"] * threads / dens_inter,
         "bytes_per_particle": mem_per_particle, "rss_bytes_per_particle": rss_per_particle,
-        "viscosity": viscosity,
+        "viscosity": viscosity, "leaf_size": p.leaf_size, "group_size": p.group_size,
     }
 
 
@@ -110,6 +115,8 @@ def main() -> None:
     ap.add_argument("--kernels", nargs="+", default=["cubic:32", "quintic:128", "wendland-c2:64", "wendland-c4:100"])
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--viscosity", default="mm97", choices=["constant", "mm97", "cd10"])
+    ap.add_argument("--leaf-size", type=int, default=None, help="tree leaf size (default: the engine's)")
+    ap.add_argument("--group-size", type=int, default=None, help="SPH group size (default: the engine's)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}")
@@ -120,7 +127,7 @@ def main() -> None:
         for spec in a.kernels:
             kernel, ngb = spec.split(":")
             for t in a.threads:
-                r = run_case(n, kernel, float(ngb), t, a.steps, a.viscosity)
+                r = run_case(n, kernel, float(ngb), t, a.steps, a.viscosity, a.leaf_size, a.group_size)
                 out.append(r)
                 vals = (r["N"], kernel, ngb, t, f"{r['step_s']:.3f}", f"{r['us_per_particle_step']:.2f}",
                         f"{r['density_interactions_per_s'] / 1e6:.1f}", f"{r['force_interactions_per_s'] / 1e6:.1f}",

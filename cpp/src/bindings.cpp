@@ -104,7 +104,7 @@ NB_MODULE(_engine, m) {
       PARAM(alpha_max) PARAM(visc_decay_length) PARAM(visc_source) PARAM(cd10_convergent_only)
       PARAM(conduction) PARAM(alpha_cond) PARAM(courant) PARAM(eta_acc) PARAM(dt_max) PARAM(dt_min)
       PARAM(limiter) PARAM(limiter_bins) PARAM(time_begin) PARAM(time_end) PARAM(periodic)
-      PARAM(box_size) PARAM(leaf_size) PARAM(density_contrast_limit) PARAM(tree_rebuild_fraction)
+      PARAM(box_size) PARAM(leaf_size) PARAM(group_size) PARAM(density_contrast_limit) PARAM(tree_rebuild_fraction)
       PARAM(gravity) PARAM(G) PARAM(softening) PARAM(softening_max_physical) PARAM(grav_theta)
       PARAM(grav_err_tol) PARAM(long_range) PARAM(r_split) PARAM(r_cut_factor)
       PARAM(comoving) PARAM(omega_m) PARAM(omega_lambda) PARAM(omega_r) PARAM(hubble0)

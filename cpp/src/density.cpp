@@ -17,6 +17,7 @@
 #include <omp.h>
 
 #include "pesph/engine.hpp"
+#include "pesph/select.hpp"
 
 namespace pesph {
 namespace {
@@ -43,44 +44,28 @@ inline bool invert3(const double* m, double* inv) {
   return true;
 }
 
-/// Kernel sums for particle i at support H over candidate list (cand, xs); Full adds the velocity
-/// estimators, CD10 the moment matrices.
-/// Candidates of one particle within its search radius: separations and squared distances.
-struct NeighbourList {
-  std::vector<std::uint32_t> j;
-  std::vector<double> dx, r2;
-  mutable std::vector<std::uint32_t> sel;  ///< scratch: entries inside the current H
-  std::size_t n = 0;  ///< entries in use (the vectors keep their capacity)
+/// Candidates of one particle within its search radius (packed separations, select.hpp), and
+/// scratch for the entries inside the current H.
+struct NeighbourList : Selection {
+  mutable Selection inside;              ///< scratch: the entries inside the current H
+  mutable std::vector<double> packed;    ///< scratch: m, m A^(1/gamma), v of those (5 arrays)
+  mutable std::size_t stride = 0;
 };
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
 /// the h iteration then re-sums only this short list).
 inline void filter_candidates(const Tree& tree, const Particles& p, const MinImage& img, std::size_t i,
-                              double R, const std::uint32_t* cand, const double* xs,
-                              const std::vector<LeafRange>& ranges, NeighbourList& nl) {
-  // Sized for the worst case once, then filled by index: the candidate loop has no push_back.
-  std::size_t cap = 0;
-  for (const LeafRange& lr : ranges) cap += lr.end - lr.begin;
-  if (nl.r2.size() < cap) { nl.j.resize(cap); nl.dx.resize(3 * cap); nl.r2.resize(cap); nl.sel.resize(cap); }
-  std::size_t m = 0;
-  std::uint32_t* oj = nl.j.data();
-  double* odx = nl.dx.data();
-  double* or2 = nl.r2.data();
-  const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2], R2 = R * R;
-  for (const LeafRange& lr : ranges) {
-    if (tree.point_dist2(&p.pos[3 * i], tree.nodes[lr.node]) >= R2) continue;
-    for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
-      double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
-      img.apply(dx, dy, dz);
-      const double r2 = dx * dx + dy * dy + dz * dz;
-      // Branch-free compaction: always write, advance only when kept.
-      oj[m] = cand[k];
-      odx[3 * m] = dx; odx[3 * m + 1] = dy; odx[3 * m + 2] = dz;
-      or2[m] = r2;
-      m += (r2 < R2);
-    }
+                              double R, const CandidateList& c, NeighbourList& nl) {
+  nl.reserve(c.n);
+  nl.inside.reserve(c.n);
+  if (nl.stride < c.n + select_pad) { nl.stride = c.n + select_pad; nl.packed.resize(5 * nl.stride); }
+  nl.n = 0;
+  const double* xi = &p.pos[3 * i];
+  const double R2 = R * R;
+  for (const LeafRange& lr : c.ranges) {
+    if (tree.point_dist2(xi, tree.nodes[lr.node]) >= R2) continue;
+    select_range<false>(c, lr.begin, lr.end, xi, R2, 0, img, nl);
   }
-  nl.n = m;
 }
 
 template <class K, bool Full, bool CD10>
@@ -93,61 +78,80 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
   s = Sums();
   // The list reaches 1.15 H: first the indices inside H, compacted branch-free (the in/out test
   // is unpredictable), then the sums over those.
-  const std::size_t nn = nl.n;
-  std::uint32_t* sel = nl.sel.data();
-  std::size_t ns = 0;
-  for (std::size_t k = 0; k < nn; ++k) {
-    sel[ns] = std::uint32_t(k);
-    ns += nl.r2[k] < H2;
-  }
-  for (std::size_t kk = 0; kk < ns; ++kk) {
-    const std::size_t k = sel[kk];
-    const double r2 = nl.r2[k];
-    const double dx = nl.dx[3 * k], dy = nl.dx[3 * k + 1], dz = nl.dx[3 * k + 2];
-    const std::uint32_t j = nl.j[k];
+  select_within(nl, H2, nl.inside);
+  const Selection& in = nl.inside;
+  const std::size_t ns = in.n;
+  double* __restrict m_ = nl.packed.data();
+  double* __restrict mS_ = m_ + nl.stride;
+  double* __restrict vx_ = mS_ + nl.stride;
+  double* __restrict vy_ = vx_ + nl.stride;
+  double* __restrict vz_ = vy_ + nl.stride;
+  pack_field(p.mass.data(), in.j.data(), ns, m_);
+  pack_field(mS, in.j.data(), ns, mS_);
+  if constexpr (Full) pack_vec3(p.vpred.data(), in.j.data(), ns, vx_, vy_, vz_);
+  const double* __restrict r2_ = in.r2.data();
+  const double* __restrict dx_ = in.dx.data();
+  const double* __restrict dy_ = in.dy.data();
+  const double* __restrict dz_ = in.dz.data();
+  // Standard sums, vectorised over the packed arrays (omp simd lets the compiler reassociate the
+  // sums; the order is still fixed, so results are deterministic).
+  double rho = 0, drho = 0, n = 0, dn = 0, Y = 0, dY = 0;
+  double div = 0, c0 = 0, c1 = 0, c2 = 0;
+#pragma omp simd reduction(+ : rho, drho, n, dn, Y, dY, div, c0, c1, c2)
+  for (std::size_t k = 0; k < ns; ++k) {
+    const double r2 = r2_[k];
     const double r = std::sqrt(r2), q = r * hinv;
     double w, dw;
     K::eval(q, w, dw);
     const double W = K::sigma * hinv3 * w;
     const double dWdH = -K::sigma * hinv4 * (3.0 * w + q * dw);
-    const double mj = p.mass[j];
-    s.rho += mj * W;
-    s.drho += mj * dWdH;
-    s.n += W;
-    s.dn += dWdH;
-    s.Y += mS[j] * W;
-    s.dY += mS[j] * dWdH;
+    const double mj = m_[k];
+    rho += mj * W;
+    drho += mj * dWdH;
+    n += W;
+    dn += dWdH;
+    Y += mS_[k] * W;
+    dY += mS_[k] * dWdH;
     if constexpr (Full) {
-      if (r2 > 0.0) {
-        const double gradfac = mj * K::sigma * hinv4 * dw / r;  // m_j (dW/dr)/r
-        const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
-        s.div += gradfac * (dvx * dx + dvy * dy + dvz * dz);
-        s.curl[0] += gradfac * (dvy * dz - dvz * dy);
-        s.curl[1] += gradfac * (dvz * dx - dvx * dz);
-        s.curl[2] += gradfac * (dvx * dy - dvy * dx);
-        if constexpr (CD10) {
-          const double mW = mj * W;
-          const double xj[3] = {-dx, -dy, -dz};  // x_j - x_i
-          const double vj[3] = {-dvx, -dvy, -dvz};
-          const double* ac = e.dpdt_.data();  // dw/dt, hydro + gravity (engine.cpp update_dpdt)
-          const double aj[3] = {ac[3 * j] - ac[3 * i], ac[3 * j + 1] - ac[3 * i + 1], ac[3 * j + 2] - ac[3 * i + 2]};
-          for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b) {
-              s.T[3 * a + b] += mW * xj[a] * xj[b];
-              s.D[3 * a + b] += mW * vj[a] * xj[b];
-              s.E[3 * a + b] += mW * aj[a] * xj[b];
-            }
-          s.Rsum += (p.div_v_prev[j] >= 0.0 ? mW : -mW);
+      // m_j (dW/dr)/r; the self term (r = 0) has dv = 0 and contributes nothing.
+      const double gradfac = r2 > 0.0 ? mj * K::sigma * hinv4 * dw / r : 0.0;
+      const double dx = dx_[k], dy = dy_[k], dz = dz_[k];
+      const double dvx = vxi - vx_[k], dvy = vyi - vy_[k], dvz = vzi - vz_[k];
+      div += gradfac * (dvx * dx + dvy * dy + dvz * dz);
+      c0 += gradfac * (dvy * dz - dvz * dy);
+      c1 += gradfac * (dvz * dx - dvx * dz);
+      c2 += gradfac * (dvx * dy - dvy * dx);
+    }
+  }
+  s.rho = rho; s.drho = drho; s.n = n; s.dn = dn; s.Y = Y; s.dY = dY;
+  s.div = div; s.curl[0] = c0; s.curl[1] = c1; s.curl[2] = c2;
+  if constexpr (Full && CD10) {
+    // CD10 moment matrices (CD10 eqs. 16-18): a second, scalar pass over the same entries.
+    const double* ac = e.dpdt_.data();  // dw/dt, hydro + gravity (engine.cpp update_dpdt)
+    for (std::size_t k = 0; k < ns; ++k) {
+      const double r2 = in.r2[k];
+      if (!(r2 > 0.0)) continue;
+      const std::uint32_t j = in.j[k];
+      const double r = std::sqrt(r2), q = r * hinv;
+      double w, dw;
+      K::eval(q, w, dw);
+      const double mW = m_[k] * K::sigma * hinv3 * w;
+      const double xj[3] = {-in.dx[k], -in.dy[k], -in.dz[k]};  // x_j - x_i
+      const double vj[3] = {vx_[k] - vxi, vy_[k] - vyi, vz_[k] - vzi};
+      const double aj[3] = {ac[3 * j] - ac[3 * i], ac[3 * j + 1] - ac[3 * i + 1], ac[3 * j + 2] - ac[3 * i + 2]};
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) {
+          s.T[3 * a + b] += mW * xj[a] * xj[b];
+          s.D[3 * a + b] += mW * vj[a] * xj[b];
+          s.E[3 * a + b] += mW * aj[a] * xj[b];
         }
-      }
+      s.Rsum += (p.div_v_prev[j] >= 0.0 ? mW : -mW);
     }
   }
 }
 
 struct LocalBuffers {
-  std::vector<std::uint32_t> cand, cand2;
-  std::vector<double> xs, xs2;
-  std::vector<LeafRange> ranges, ranges2;
+  CandidateList cand, cand2;
   NeighbourList nl;
 };
 
@@ -174,19 +178,19 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
       if (Hmax <= 0.0) continue;
       // Margin so that most h iterations stay inside the one candidate list of the leaf.
       double Rc = 1.15 * Hmax;
-      e.tree.gather(leaf.lo, leaf.hi, Rc, false, p, buf.cand, buf.xs, &buf.ranges);
+      e.tree.gather_soa(leaf.lo, leaf.hi, Rc, false, false, p, buf.cand);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!(all || p.active[i]) || !p.is_gas(i)) continue;
         double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
         // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
         double R_cover = std::min(Rc, 1.15 * H);
-        filter_candidates(e.tree, p, img, i, R_cover, buf.cand.data(), buf.xs.data(), buf.ranges, buf.nl);
+        filter_candidates(e.tree, p, img, i, R_cover, buf.cand, buf.nl);
         auto regather = [&](double radius) {  // grown past the list: gather around i alone
           const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
           R_cover = radius;
-          e.tree.gather(pt, pt, R_cover, false, p, buf.cand2, buf.xs2, &buf.ranges2);
-          filter_candidates(e.tree, p, img, i, R_cover, buf.cand2.data(), buf.xs2.data(), buf.ranges2, buf.nl);
+          e.tree.gather_soa(pt, pt, R_cover, false, false, p, buf.cand2);
+          filter_candidates(e.tree, p, img, i, R_cover, buf.cand2, buf.nl);
         };
         Sums s;
         bool at_bound = false;
@@ -291,7 +295,7 @@ std::size_t Engine::density(bool all) {
   const double ginv = 1.0 / prm.gamma;
 #pragma omp parallel for schedule(static)
   for (std::size_t j = 0; j < p.n; ++j) mS_[j] = p.mass[j] * std::pow(p.entropy_pred[j], ginv);
-  const auto leaves_used = all ? tree.leaves : active_leaves();
+  const auto leaves_used = all ? tree.groups : active_groups();
   std::size_t it = 0;
   switch (prm.kernel_e) {
     case kernels::KernelType::cubic: it = density_dispatch_cd10<kernels::Cubic>(*this, leaves_used, all, mS_); break;

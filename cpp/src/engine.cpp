@@ -222,10 +222,10 @@ Engine::Engine(const EngineParams& params, const std::vector<double>& pos, const
   initialise();
 }
 
-std::vector<std::int32_t> Engine::active_leaves() const {
+std::vector<std::int32_t> Engine::active_groups() const {
   std::vector<std::int32_t> out;
-  out.reserve(tree.leaves.size());
-  for (auto l : tree.leaves) {
+  out.reserve(tree.groups.size());
+  for (auto l : tree.groups) {
     const TreeNode& nd = tree.nodes[l];
     for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
       if (p.active[i] && p.is_gas(i)) { out.push_back(l); break; }

@@ -29,23 +29,159 @@
 #include <cmath>
 
 #include "pesph/engine.hpp"
+#include "pesph/select.hpp"
 
 namespace pesph {
 namespace {
+
+// By-value min/max: std::min/max return references, which `omp simd` turns into per-lane arrays
+// that block vectorisation of the pair loop.
+inline double min_(double a, double b) { return b < a ? b : a; }
+inline double max_(double a, double b) { return a < b ? b : a; }
+inline double fmin1(double q) { return q < 1.0 ? q : 1.0; }
+
+/// Read-only per-particle fields of the pair terms, as raw pointers (no aliasing with the
+/// outputs, which are written once per particle after its pair loop).
+struct ForceFields {
+  const double *__restrict h_inv, *__restrict xvol, *__restrict inv_x, *__restrict q_over_x,
+      *__restrict P_over_y2, *__restrict vpred, *__restrict csound, *__restrict rho, *__restrict alpha,
+      *__restrict balsara, *__restrict mass, *__restrict pressure, *__restrict u;
+  const timebin_t* __restrict bin;
+  explicit ForceFields(const Particles& p)
+      : h_inv(p.h_inv.data()), xvol(p.xvol.data()), inv_x(p.inv_x.data()), q_over_x(p.q_over_x.data()),
+        P_over_y2(p.P_over_y2.data()), vpred(p.vpred.data()), csound(p.csound.data()), rho(p.rho.data()),
+        alpha(p.alpha.data()), balsara(p.balsara.data()), mass(p.mass.data()), pressure(p.pressure.data()),
+        u(p.u.data()), bin(p.bin.data()) {}
+};
+
+/// Particle i's side of its pairs.
+struct ForceSelf {
+  double vx, vy, vz, hinv, hinv4, x, inv_x, q_over_x, Poy2, minv, c, rho, alpha, B, P, u;
+};
+
+/// Sums of the pair terms of one particle.
+struct ForceSums {
+  double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 0, min_bin = 127, max_bin = 0;
+};
+
+/// The neighbour fields of one particle's interacting pairs, packed contiguously (pack_field).
+struct PackedNeighbours {
+  enum { hinv, xvol, inv_x, q_over_x, Poy2, vx, vy, vz, c, rho, alpha, B, m, bin, P, u, n_fields };
+  std::vector<double> buf;
+  std::size_t stride = 0;
+  double* field(int f) { return buf.data() + std::size_t(f) * stride; }
+  void reserve(std::size_t cap) {
+    if (stride >= cap + select_pad) return;
+    stride = cap + select_pad;
+    buf.resize(std::size_t(n_fields) * stride);
+  }
+  template <bool Conduction>
+  void pack(const ForceFields& f, const std::uint32_t* pj, std::size_t n) {
+    pack_field(f.h_inv, pj, n, field(hinv));
+    pack_field(f.xvol, pj, n, field(xvol));
+    pack_field(f.inv_x, pj, n, field(inv_x));
+    pack_field(f.q_over_x, pj, n, field(q_over_x));
+    pack_field(f.P_over_y2, pj, n, field(Poy2));
+    pack_vec3(f.vpred, pj, n, field(vx), field(vy), field(vz));
+    pack_field(f.csound, pj, n, field(c));
+    pack_field(f.rho, pj, n, field(rho));
+    pack_field(f.alpha, pj, n, field(alpha));
+    pack_field(f.balsara, pj, n, field(B));
+    pack_field(f.mass, pj, n, field(m));
+    double* ob = field(bin);
+    for (std::size_t k = 0; k < n; ++k) ob[k] = double(f.bin[pj[k]]);
+    if constexpr (Conduction) {
+      pack_field(f.pressure, pj, n, field(P));
+      pack_field(f.u, pj, n, field(u));
+    }
+  }
+};
+
+/// The pair terms of particle i with its packed interacting neighbours (select.hpp,
+/// PackedNeighbours): one vectorised loop over contiguous arrays.
+template <class K, bool Conduction>
+ForceSums pair_terms(PackedNeighbours& nb, const ForceSelf& me, std::size_t npair,
+                     const double* __restrict pdx, const double* __restrict pdy, const double* __restrict pdz,
+                     const double* __restrict pr2, double dcl, double alpha_c, double cv, double ch) {
+  const double* __restrict hinv_ = nb.field(PackedNeighbours::hinv);
+  const double* __restrict xvol_ = nb.field(PackedNeighbours::xvol);
+  const double* __restrict inv_x_ = nb.field(PackedNeighbours::inv_x);
+  const double* __restrict q_over_x_ = nb.field(PackedNeighbours::q_over_x);
+  const double* __restrict Poy2_ = nb.field(PackedNeighbours::Poy2);
+  const double* __restrict vx_ = nb.field(PackedNeighbours::vx);
+  const double* __restrict vy_ = nb.field(PackedNeighbours::vy);
+  const double* __restrict vz_ = nb.field(PackedNeighbours::vz);
+  const double* __restrict c_ = nb.field(PackedNeighbours::c);
+  const double* __restrict rho_ = nb.field(PackedNeighbours::rho);
+  const double* __restrict alpha_ = nb.field(PackedNeighbours::alpha);
+  const double* __restrict B_ = nb.field(PackedNeighbours::B);
+  const double* __restrict m_ = nb.field(PackedNeighbours::m);
+  const double* __restrict bin_ = nb.field(PackedNeighbours::bin);
+  const double* __restrict P_ = nb.field(PackedNeighbours::P);
+  const double* __restrict u_ = nb.field(PackedNeighbours::u);
+  double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 2.0 * me.c;
+  // Neighbour bins as doubles: a mixed int/double reduction blocks vectorisation.
+  double min_bin = 127.0, max_bin = 0.0;
+#pragma omp simd reduction(+ : ax, ay, az, du) reduction(max : vsig_max, max_bin) reduction(min : min_bin)
+  for (std::size_t k = 0; k < npair; ++k) {
+    const double dx = pdx[k], dy = pdy[k], dz = pdz[k], r2 = pr2[k];
+    const double r = std::sqrt(r2), rinv = 1.0 / r;
+    // Branch-free: q clamped to 1 gives W' = 0 outside a support (kernels.hpp).
+    const double Fi = K::sigma * me.hinv4 * K::dwdq(fmin1(r * me.hinv)) * rinv;  // (dW/dr)/r at H_i
+    const double hinv_j = hinv_[k];
+    const double Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * K::dwdq(fmin1(r * hinv_j)) * rinv;
+    const double x_j = xvol_[k];
+    // grad-h factors, clamping the volume-weight ratio (large entropy contrasts in PESPH).
+    // Both are written with the same operands in the i-j and j-i evaluations (exact mirror).
+    const double f_ij = 1.0 - me.q_over_x * min_(me.x * inv_x_[k], dcl);
+    const double f_ji = 1.0 - q_over_x_[k] * min_(x_j * me.inv_x, dcl);
+    const double pres = me.x * x_j * (me.Poy2 * f_ij * Fi + Poy2_[k] * f_ji * Fj) * me.minv;
+    const double dvx = me.vx - vx_[k], dvy = me.vy - vy_[k], dvz = me.vz - vz_[k];
+    const double vdotr = cv * (dvx * dx + dvy * dy + dvz * dz) + ch * r2;
+    const double wij = vdotr * rinv;
+    const double w_neg = min_(wij, 0.0);  // approaching pairs only (viscosity)
+    const double c_j = c_[k];
+    const double vsig = me.c + c_j - 3.0 * w_neg;
+    vsig_max = max_(vsig_max, vsig);
+    const double Fbar = 0.5 * (Fi + Fj);
+    const double inv_rho_ij = 2.0 / (me.rho + rho_[k]);
+    const double alpha_ij = 0.5 * (me.alpha + alpha_[k]);
+    const double Pi_ij = -0.5 * alpha_ij * vsig * w_neg * inv_rho_ij * 0.5 * (me.B + B_[k]);
+    const double visc = m_[k] * Pi_ij * Fbar;
+    const double fac = pres + visc;
+    du += 0.5 * visc * vdotr;
+    if constexpr (Conduction) {
+      const double vsig_c = max_(me.c + c_j - 3.0 * wij, 0.0);
+      const double P_j = P_[k];
+      const double L_ij = std::abs(me.P - P_j) / (me.P + P_j);
+      du += m_[k] * inv_rho_ij * alpha_c * vsig_c * L_ij * (me.u - u_[k]) * Fbar * r;
+    }
+    ax -= fac * dx;
+    ay -= fac * dy;
+    az -= fac * dz;
+    const double bj = bin_[k];
+    min_bin = bj < min_bin ? bj : min_bin;
+    max_bin = bj > max_bin ? bj : max_bin;
+  }
+  ForceSums out;
+  out.ax = ax; out.ay = ay; out.az = az; out.du = du; out.vsig_max = vsig_max;
+  out.min_bin = min_bin; out.max_bin = max_bin;
+  return out;
+}
 
 template <class K, bool Conduction>
 void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
   Particles& p = e.p;
   const EngineParams& prm = e.prm;
   const double dcl = prm.density_contrast_limit, alpha_c = prm.alpha_cond;
-  const bool constant_alpha = prm.viscosity_e == Viscosity::constant;
   const MinImage img = e.tree.image();
   const double cv = e.visc_v_, ch = e.visc_h_;  // comoving frame factors (1, 0 outside cosmology)
+  const ForceFields fields(p);
 #pragma omp parallel
   {
-    std::vector<std::uint32_t> cand, pj;
-    std::vector<double> xs, pdx, pr2;
-    std::vector<LeafRange> ranges;
+    CandidateList cand;
+    Selection sel;
+    PackedNeighbours nb;
 #pragma omp for schedule(dynamic, 4)
     for (std::size_t l = 0; l < leaves.size(); ++l) {
       const TreeNode& leaf = e.tree.nodes[leaves[l]];
@@ -53,89 +189,39 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
         if (p.active[i] && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
       if (Hmax <= 0.0) continue;
-      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
-      if (pj.size() < cand.size()) { pj.resize(cand.size()); pdx.resize(3 * cand.size()); pr2.resize(cand.size()); }
+      e.tree.gather_soa(leaf.lo, leaf.hi, Hmax, true, true, p, cand);
+      sel.reserve(cand.n);
+      nb.reserve(cand.n);
       for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
         if (!p.active[i] || !p.is_gas(i)) continue;
-        const double xi = p.pos[3 * i], yi = p.pos[3 * i + 1], zi = p.pos[3 * i + 2];
-        const double vxi = p.vpred[3 * i], vyi = p.vpred[3 * i + 1], vzi = p.vpred[3 * i + 2];
-        const double Hi = p.h[i], Hi2 = Hi * Hi, hinv_i = p.h_inv[i], hinv4_i = hinv_i * hinv_i * hinv_i * hinv_i;
-        const double x_i = p.xvol[i], inv_x_i = p.inv_x[i], q_over_x_i = p.q_over_x[i], Poy2_i = p.P_over_y2[i];
-        const double minv_i = 1.0 / p.mass[i], c_i = p.csound[i], rho_i = p.rho[i];
-        const double alpha_i = constant_alpha ? prm.alpha : p.alpha[i], B_i = p.balsara[i];
-        const double P_i = p.pressure[i], u_i = p.u[i];
-        double ax = 0, ay = 0, az = 0, du = 0, vsig_max = 2.0 * c_i;
-        int min_bin = 127, max_bin_ngb = 0;
-        // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), compacted branch-free, so
+        const double Hi = p.h[i];
+        // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), packed (select.hpp), so
         // that the unpredictable in/out test does not stall the physics pass below.
-        std::size_t npair = 0;
-        for (const LeafRange& lr : ranges) {
+        sel.n = 0;
+        for (const LeafRange& lr : cand.ranges) {
           const TreeNode& cl = e.tree.nodes[lr.node];
           const double R = std::max(Hi, cl.h_max);
           if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
-          for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
-            const std::uint32_t j = cand[k];
-            double dx = xi - xs[3 * k], dy = yi - xs[3 * k + 1], dz = zi - xs[3 * k + 2];
-            img.apply(dx, dy, dz);
-            const double r2 = dx * dx + dy * dy + dz * dz;
-            const double Hj = p.h[j];
-            pj[npair] = j;
-            pdx[3 * npair] = dx; pdx[3 * npair + 1] = dy; pdx[3 * npair + 2] = dz;
-            pr2[npair] = r2;
-            npair += (j != i) & ((r2 < Hi2) | (r2 < Hj * Hj));
-          }
+          select_range<true>(cand, lr.begin, lr.end, &p.pos[3 * i], Hi * Hi, i, img, sel);
         }
         // Pass 2: the pair terms.
-        for (std::size_t k = 0; k < npair; ++k) {
-          const std::uint32_t j = pj[k];
-          const double dx = pdx[3 * k], dy = pdx[3 * k + 1], dz = pdx[3 * k + 2], r2 = pr2[k];
-          const double r = std::sqrt(r2), rinv = 1.0 / r;
-          // Branch-free: q clamped to 1 gives W' = 0 outside a support (kernels.hpp).
-          double w, dw;
-          K::eval(std::min(r * hinv_i, 1.0), w, dw);
-          const double Fi = K::sigma * hinv4_i * dw * rinv;  // (dW/dr)/r at H_i
-          const double hinv_j = p.h_inv[j];
-          K::eval(std::min(r * hinv_j, 1.0), w, dw);
-          const double Fj = K::sigma * hinv_j * hinv_j * hinv_j * hinv_j * dw * rinv;
-          const double x_j = p.xvol[j];
-          // grad-h factors, clamping the volume-weight ratio (large entropy contrasts in PESPH).
-          // Both are written with the same operands in the i-j and j-i evaluations (exact mirror).
-          const double f_ij = 1.0 - q_over_x_i * std::min(x_i * p.inv_x[j], dcl);
-          const double f_ji = 1.0 - p.q_over_x[j] * std::min(x_j * inv_x_i, dcl);
-          const double pres = x_i * x_j * (Poy2_i * f_ij * Fi + p.P_over_y2[j] * f_ji * Fj) * minv_i;
-          const double dvx = vxi - p.vpred[3 * j], dvy = vyi - p.vpred[3 * j + 1], dvz = vzi - p.vpred[3 * j + 2];
-          const double vdotr = cv * (dvx * dx + dvy * dy + dvz * dz) + ch * r2;
-          const double wij = vdotr * rinv;
-          const double w_neg = std::min(wij, 0.0);  // approaching pairs only (viscosity)
-          const double c_j = p.csound[j];
-          const double vsig = c_i + c_j - 3.0 * w_neg;
-          vsig_max = std::max(vsig_max, vsig);
-          const double Fbar = 0.5 * (Fi + Fj);
-          const double inv_rho_ij = 2.0 / (rho_i + p.rho[j]);
-          const double alpha_ij = 0.5 * (alpha_i + (constant_alpha ? prm.alpha : p.alpha[j]));
-          const double Pi_ij = -0.5 * alpha_ij * vsig * w_neg * inv_rho_ij * 0.5 * (B_i + p.balsara[j]);
-          const double visc = p.mass[j] * Pi_ij * Fbar;
-          const double fac = pres + visc;
-          du += 0.5 * visc * vdotr;
-          if constexpr (Conduction) {
-            const double vsig_c = std::max(c_i + c_j - 3.0 * wij, 0.0);
-            const double P_j = p.pressure[j];
-            const double L_ij = std::abs(P_i - P_j) / (P_i + P_j);
-            du += p.mass[j] * inv_rho_ij * alpha_c * vsig_c * L_ij * (u_i - p.u[j]) * Fbar * r;
-          }
-          ax -= fac * dx;
-          ay -= fac * dy;
-          az -= fac * dz;
-          min_bin = std::min<int>(min_bin, p.bin[j]);
-          max_bin_ngb = std::max<int>(max_bin_ngb, p.bin[j]);
-        }
-        p.acc[3 * i] = ax;
-        p.acc[3 * i + 1] = ay;
-        p.acc[3 * i + 2] = az;
-        p.dAdt[i] = (u_i > 0.0 ? p.entropy_pred[i] / u_i : 0.0) * du;
-        p.v_sig[i] = vsig_max;
-        p.min_ngb_bin[i] = timebin_t(std::min(min_bin, 127));
-        p.max_ngb_bin[i] = timebin_t(max_bin_ngb);
+        ForceSelf me;
+        me.vx = p.vpred[3 * i]; me.vy = p.vpred[3 * i + 1]; me.vz = p.vpred[3 * i + 2];
+        me.hinv = p.h_inv[i];
+        me.hinv4 = me.hinv * me.hinv * me.hinv * me.hinv;
+        me.x = p.xvol[i]; me.inv_x = p.inv_x[i]; me.q_over_x = p.q_over_x[i]; me.Poy2 = p.P_over_y2[i];
+        me.minv = 1.0 / p.mass[i]; me.c = p.csound[i]; me.rho = p.rho[i];
+        me.alpha = p.alpha[i]; me.B = p.balsara[i]; me.P = p.pressure[i]; me.u = p.u[i];
+        nb.pack<Conduction>(fields, sel.j.data(), sel.n);
+        const ForceSums s = pair_terms<K, Conduction>(nb, me, sel.n, sel.dx.data(), sel.dy.data(), sel.dz.data(),
+                                                      sel.r2.data(), dcl, alpha_c, cv, ch);
+        p.acc[3 * i] = s.ax;
+        p.acc[3 * i + 1] = s.ay;
+        p.acc[3 * i + 2] = s.az;
+        p.dAdt[i] = (me.u > 0.0 ? p.entropy_pred[i] / me.u : 0.0) * s.du;
+        p.v_sig[i] = s.vsig_max;
+        p.min_ngb_bin[i] = timebin_t(std::min(s.min_bin, 127.0));
+        p.max_ngb_bin[i] = timebin_t(s.max_bin);
       }
     }
   }
@@ -150,7 +236,7 @@ void force_dispatch(Engine& e, const std::vector<std::int32_t>& leaves) {
 }  // namespace
 
 void Engine::force() {
-  const auto leaves_used = active_leaves();
+  const auto leaves_used = active_groups();
   switch (prm.kernel_e) {
     case kernels::KernelType::cubic: force_dispatch<kernels::Cubic>(*this, leaves_used); break;
     case kernels::KernelType::quintic: force_dispatch<kernels::Quintic>(*this, leaves_used); break;

@@ -102,6 +102,24 @@ void Tree::build(Particles& p, const EngineParams& prm) {
   nodes.push_back(root);
   build_node(p, keys, 0, 0, prm.leaf_size);
   compute_bounds(p, 0);
+  compute_groups(prm.group_size);
+}
+
+void Tree::compute_groups(int group_size) {
+  groups.clear();
+  if (nodes.empty()) return;
+  std::int32_t stack[512];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {  // depth first, children in order: groups come out in particle order
+    const std::int32_t k = stack[--top];
+    const TreeNode& nd = nodes[k];
+    if (nd.n_children == 0 || nd.count <= std::uint32_t(group_size)) {
+      groups.push_back(k);
+      continue;
+    }
+    for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
+  }
 }
 
 void Tree::build_node(const Particles& p, const std::vector<std::uint64_t>& keys, std::int32_t node,
@@ -168,6 +186,7 @@ void Tree::refresh(const Particles& p, const EngineParams& prm) {
   periodic = prm.periodic;
   box = prm.box_size;
   if (!nodes.empty()) compute_bounds(p, 0);
+  compute_groups(prm.group_size);
 }
 
 void Tree::update_h_max(const Particles& p) {
@@ -182,6 +201,53 @@ void Tree::update_h_max(const Particles& p) {
     }
     nd.h_max = hm;
   }
+}
+
+void Tree::gather_soa(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
+                      bool symmetric, bool with_h, const Particles& p, CandidateList& c) const {
+  c.ranges.clear();
+  std::size_t n = 0;
+  auto grow = [&](std::size_t need) {  // amortised growth; padding for SIMD tail loads
+    if (c.idx.size() >= need + 8) return;
+    const std::size_t cap = 2 * need + 64;
+    c.idx.resize(cap); c.x.resize(cap); c.y.resize(cap); c.z.resize(cap);
+    if (with_h) c.h.resize(cap);
+  };
+  if (with_h && c.h.size() < c.idx.size()) c.h.resize(c.idx.size());
+  std::int32_t stack[512];
+  int top = 0;
+  stack[top++] = 0;
+  const double* px = p.pos.data();
+  const double* ph = p.h.data();
+  while (top > 0) {
+    const TreeNode& nd = nodes[stack[--top]];
+    if (nd.n_gas == 0) continue;  // SPH sums see gas only
+    const double r = symmetric ? std::max(radius, nd.h_max) : radius;
+    if (box_dist2(lo, hi, nd) >= r * r) continue;
+    if (nd.n_children == 0) {
+      const std::size_t begin = n;
+      grow(n + nd.count);
+      std::uint32_t* oi = c.idx.data();
+      double *ox = c.x.data(), *oy = c.y.data(), *oz = c.z.data();
+      if (nd.n_gas == nd.count) {
+        for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j, ++n) {
+          oi[n] = j; ox[n] = px[3 * j]; oy[n] = px[3 * j + 1]; oz[n] = px[3 * j + 2];
+        }
+        if (with_h) std::copy(ph + nd.first, ph + nd.first + nd.count, c.h.data() + begin);
+      } else {
+        for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
+          if (!p.is_gas(j)) continue;
+          oi[n] = j; ox[n] = px[3 * j]; oy[n] = px[3 * j + 1]; oz[n] = px[3 * j + 2];
+          if (with_h) c.h[n] = ph[j];
+          ++n;
+        }
+      }
+      c.ranges.push_back({std::int32_t(&nd - nodes.data()), std::uint32_t(begin), std::uint32_t(n)});
+    } else {
+      for (int cc = nd.n_children - 1; cc >= 0; --cc) stack[top++] = nd.child_first + cc;
+    }
+  }
+  c.n = n;
 }
 
 void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,

@@ -131,7 +131,7 @@ class Engine {
   void truncate_step(std::size_t j, timebin_t new_bin);
   void initialise();
   void guess_smoothing_lengths(std::int32_t node, double inherited);
-  std::vector<std::int32_t> active_leaves() const;
+  std::vector<std::int32_t> active_groups() const;  ///< tree groups holding an active gas particle
 
   bool in_step_ = false;     ///< between step_forces() and step_finish()
   void check_hook_call(const char* what, const std::vector<std::uint32_t>& idx,

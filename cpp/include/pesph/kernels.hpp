@@ -32,14 +32,22 @@ inline KernelType kernel_from_name(const std::string& name) {
 // The B-splines are written branch-free with truncated powers (x)_+ = max(x, 0): the pair loops
 // evaluate them at effectively random q, where branches on q would be mispredicted. All kernels
 // return w = dw = 0 at q = 1, so callers may clamp q to 1 instead of branching on r < H.
+/// (x)_+ by value (std::max returns a reference, which blocks `omp simd` vectorisation).
+inline double pos_part(double x) { return x > 0.0 ? x : 0.0; }
+
 struct Cubic {
   static constexpr double sigma = 8.0 / pi;
   /// w(q) = 2 (1-q)^3 - 8 (1/2-q)_+^3 and dw/dq, for 0 <= q <= 1.
   static inline void eval(double q, double& w, double& dw) {
-    const double t1 = 1.0 - q, t2 = std::max(0.5 - q, 0.0);
+    const double t1 = 1.0 - q, t2 = pos_part(0.5 - q);
     const double t1_2 = t1 * t1, t2_2 = t2 * t2;
     w = 2.0 * t1_2 * t1 - 8.0 * t2_2 * t2;
     dw = -6.0 * t1_2 + 24.0 * t2_2;
+  }
+  /// dw/dq alone (force loops), returned by value so that `omp simd` loops vectorise.
+  static inline double dwdq(double q) {
+    const double t1 = 1.0 - q, t2 = pos_part(0.5 - q);
+    return -6.0 * t1 * t1 + 24.0 * t2 * t2;
   }
 };
 
@@ -47,12 +55,17 @@ struct Quintic {
   static constexpr double sigma = 2187.0 / (40.0 * pi);
   /// w(q) = (1-q)^5 - 6 (2/3-q)_+^5 + 15 (1/3-q)_+^5 and dw/dq, for 0 <= q <= 1.
   static inline void eval(double q, double& w, double& dw) {
-    const double t1 = 1.0 - q, t2 = std::max(2.0 / 3.0 - q, 0.0), t3 = std::max(1.0 / 3.0 - q, 0.0);
+    const double t1 = 1.0 - q, t2 = pos_part(2.0 / 3.0 - q), t3 = pos_part(1.0 / 3.0 - q);
     const double t1_2 = t1 * t1, t1_4 = t1_2 * t1_2;
     const double t2_2 = t2 * t2, t2_4 = t2_2 * t2_2;
     const double t3_2 = t3 * t3, t3_4 = t3_2 * t3_2;
     w = t1_4 * t1 - 6.0 * t2_4 * t2 + 15.0 * t3_4 * t3;
     dw = -5.0 * t1_4 + 30.0 * t2_4 - 75.0 * t3_4;
+  }
+  static inline double dwdq(double q) {
+    const double t1 = 1.0 - q, t2 = pos_part(2.0 / 3.0 - q), t3 = pos_part(1.0 / 3.0 - q);
+    const double t1_2 = t1 * t1, t2_2 = t2 * t2, t3_2 = t3 * t3;
+    return -5.0 * t1_2 * t1_2 + 30.0 * t2_2 * t2_2 - 75.0 * t3_2 * t3_2;
   }
 };
 
@@ -63,6 +76,10 @@ struct WendlandC2 {
     w = t3 * t * (1.0 + 4.0 * q);
     dw = -20.0 * q * t3;
   }
+  static inline double dwdq(double q) {
+    const double t = 1.0 - q;
+    return -20.0 * q * t * t * t;
+  }
 };
 
 struct WendlandC4 {
@@ -71,6 +88,10 @@ struct WendlandC4 {
     const double t = 1.0 - q, t2 = t * t, t5 = t2 * t2 * t;
     w = t5 * t * (1.0 + 6.0 * q + (35.0 / 3.0) * q * q);
     dw = t5 * q * (-56.0 / 3.0 - (280.0 / 3.0) * q);
+  }
+  static inline double dwdq(double q) {
+    const double t = 1.0 - q, t2 = t * t;
+    return t2 * t2 * t * q * (-56.0 / 3.0 - (280.0 / 3.0) * q);
   }
 };
 

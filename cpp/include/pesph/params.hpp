@@ -48,7 +48,8 @@ struct EngineParams {
   // --- box and tree ---
   bool periodic = false;
   std::array<double, 3> box_size{1.0, 1.0, 1.0};
-  int leaf_size = 32;  // measured fastest for the SPH loops (docs/performance.md)
+  int leaf_size = 32;   ///< particles per tree leaf (skip granularity of candidate lists)
+  int group_size = 64;  ///< particles per SPH group sharing one candidate list (docs/performance.md)
   double density_contrast_limit = 100.0;  ///< PESPH clamp of x_i/x_j in the grad-h term
   /// Full tree rebuild (Morton sort) once the particles updated since the last one exceed this
   /// fraction of N; in between the tree is refreshed (GADGET's TreeDomainUpdateFrequency). 0: every step.
@@ -101,6 +102,7 @@ struct EngineParams {
     need(dt_max > 0.0, "dt_max must be > 0");
     need(limiter_bins >= 1 && limiter_bins <= 10, "limiter_bins must be in [1, 10]");
     need(leaf_size >= 1 && leaf_size <= 256, "leaf_size must be in [1, 256]");
+    need(group_size >= 1 && group_size <= 4096, "group_size must be in [1, 4096]");
     need(tree_rebuild_fraction >= 0.0, "tree_rebuild_fraction must be >= 0");
     need(alpha_min >= 0.0 && alpha_max >= alpha_min, "need 0 <= alpha_min <= alpha_max");
     need(h_min >= 0.0 && h_max > h_min, "need 0 <= h_min < h_max");

@@ -40,10 +40,24 @@ struct LeafRange {
   std::uint32_t begin, end;
 };
 
+/// A group's candidate neighbours in structure-of-arrays form (Tree::gather_soa): gas particle
+/// indices, positions and (for force searches) supports, padded for SIMD loads, with the leaf
+/// ranges that let one particle skip whole leaves of the list.
+struct CandidateList {
+  std::vector<std::uint32_t> idx;
+  std::vector<double> x, y, z, h;
+  std::vector<LeafRange> ranges;
+  std::size_t n = 0;
+};
+
 class Tree {
  public:
   std::vector<TreeNode> nodes;
   std::vector<std::int32_t> leaves;  ///< indices of leaf nodes, in particle order
+  /// The SPH loops' groups: the topmost nodes with at most group_size particles, in particle
+  /// order. One candidate list is gathered per group and shared by its particles; the leaves
+  /// below keep the granularity at which a particle skips parts of that list.
+  std::vector<std::int32_t> groups;
   bool periodic = false;
   std::array<double, 3> box{1, 1, 1};
 
@@ -55,6 +69,8 @@ class Tree {
     for (int k = 0; k < 3; ++k) { m.L[k] = box[k]; m.half[k] = 0.5 * box[k]; }
     return m;
   }
+  /// Recompute `groups` from the node hierarchy (after a build, a refresh or a restart).
+  void compute_groups(int group_size);
   /// Recompute h_max bottom-up after the density loop changed H.
   void update_h_max(const Particles& p);
   /// Keep the node hierarchy and particle order, recompute every node's tight bounds, h_max and
@@ -84,6 +100,11 @@ class Tree {
   void gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
               bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
               std::vector<double>& xs, std::vector<LeafRange>* ranges = nullptr) const;
+
+  /// As gather(), into a CandidateList (positions as separate x, y, z arrays; supports too when
+  /// `with_h`). The vectors keep their capacity between calls.
+  void gather_soa(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
+                  bool symmetric, bool with_h, const Particles& p, CandidateList& c) const;
 
   /// Squared distance from a point to a node's box (minimum image): lets a particle skip whole
   /// candidate leaves of its group's list with one test instead of one per particle.

@@ -1,0 +1,183 @@
+// Neighbour selection: from a leaf's candidate list (structure of arrays, see Tree::gather_soa)
+// keep the candidates that interact with one particle, and write their separations packed into
+// structure-of-arrays output buffers, so that the pair loops that follow read contiguous memory
+// and vectorise.
+//
+// This is the hottest code of the SPH loops: a group's candidate list holds 4-5x more particles
+// than any one member interacts with, so every particle tests several hundred candidates. With
+// AVX-512 (the default build is -march=native, CMake option PESPH_NATIVE) eight candidates are
+// tested per instruction and the survivors are left-packed with vcompresspd; elsewhere a
+// branch-free scalar loop does the same. Both paths select the same set and compute dx, r2 with
+// the same operations (exact mirror images for the i-j and j-i evaluations of a pair).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+#include <immintrin.h>
+#define PESPH_SELECT_AVX512 1
+#endif
+
+#include "tree.hpp"
+
+namespace pesph {
+
+/// Lanes of padding the output buffers need beyond the number of candidates (SIMD stores
+/// write whole vectors).
+constexpr std::size_t select_pad = 8;
+
+/// Packed selection: indices, separations x_i - x_j (minimum image) and squared distances.
+struct Selection {
+  std::vector<std::uint32_t> j;
+  std::vector<double> dx, dy, dz, r2;
+  std::size_t n = 0;
+  void reserve(std::size_t cap) {
+    if (r2.size() >= cap + select_pad) return;
+    const std::size_t c = cap + select_pad;
+    j.resize(c); dx.resize(c); dy.resize(c); dz.resize(c); r2.resize(c);
+  }
+};
+
+/// Append to `s` the candidates k in [begin, end) with r2 < R2 (Symmetric: r2 < R2 or
+/// r2 < h[k]^2, and idx[k] != self).
+template <bool Symmetric>
+inline void select_range(const CandidateList& c, std::uint32_t begin, std::uint32_t end, const double* xi,
+                         double R2, std::uint32_t self, const MinImage& img, Selection& s) {
+  const double* X = c.x.data();
+  const double* Y = c.y.data();
+  const double* Z = c.z.data();
+  const double* Hc = c.h.data();
+  const std::uint32_t* I = c.idx.data();
+  std::size_t m = s.n;
+  std::uint32_t* oj = s.j.data();
+  double *odx = s.dx.data(), *ody = s.dy.data(), *odz = s.dz.data(), *or2 = s.r2.data();
+#ifdef PESPH_SELECT_AVX512
+  const __m512d vxi = _mm512_set1_pd(xi[0]), vyi = _mm512_set1_pd(xi[1]), vzi = _mm512_set1_pd(xi[2]);
+  const __m512d vR2 = _mm512_set1_pd(R2);
+  const __m512d Lx = _mm512_set1_pd(img.L[0]), Ly = _mm512_set1_pd(img.L[1]), Lz = _mm512_set1_pd(img.L[2]);
+  const __m512d hx = _mm512_set1_pd(img.half[0]), hy = _mm512_set1_pd(img.half[1]), hz = _mm512_set1_pd(img.half[2]);
+  const __m512d mhx = _mm512_set1_pd(-img.half[0]), mhy = _mm512_set1_pd(-img.half[1]), mhz = _mm512_set1_pd(-img.half[2]);
+  const __m256i vself = _mm256_set1_epi32(int(self));
+  for (std::uint32_t k = begin; k < end; k += 8) {
+    const unsigned left = end - k;
+    const __mmask8 tail = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    __m512d dx = _mm512_sub_pd(vxi, _mm512_maskz_loadu_pd(tail, X + k));
+    __m512d dy = _mm512_sub_pd(vyi, _mm512_maskz_loadu_pd(tail, Y + k));
+    __m512d dz = _mm512_sub_pd(vzi, _mm512_maskz_loadu_pd(tail, Z + k));
+    if (img.on) {  // same two-sided test as MinImage::apply
+      dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, hx, _CMP_GT_OQ), dx, Lx);
+      dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, mhx, _CMP_LT_OQ), dx, Lx);
+      dy = _mm512_mask_sub_pd(dy, _mm512_cmp_pd_mask(dy, hy, _CMP_GT_OQ), dy, Ly);
+      dy = _mm512_mask_add_pd(dy, _mm512_cmp_pd_mask(dy, mhy, _CMP_LT_OQ), dy, Ly);
+      dz = _mm512_mask_sub_pd(dz, _mm512_cmp_pd_mask(dz, hz, _CMP_GT_OQ), dz, Lz);
+      dz = _mm512_mask_add_pd(dz, _mm512_cmp_pd_mask(dz, mhz, _CMP_LT_OQ), dz, Lz);
+    }
+    // r2 = (dx^2 + dy^2) + dz^2 with separate roundings, as in the scalar path.
+    const __m512d r2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+    __mmask8 keep = _mm512_mask_cmp_pd_mask(tail, r2, vR2, _CMP_LT_OQ);
+    const __m256i vj = _mm256_maskz_loadu_epi32(tail, I + k);
+    if constexpr (Symmetric) {
+      const __m512d h = _mm512_maskz_loadu_pd(tail, Hc + k);
+      keep |= _mm512_mask_cmp_pd_mask(tail, r2, _mm512_mul_pd(h, h), _CMP_LT_OQ);
+      keep &= _mm256_cmpneq_epu32_mask(vj, vself);
+    }
+    _mm512_storeu_pd(odx + m, _mm512_maskz_compress_pd(keep, dx));
+    _mm512_storeu_pd(ody + m, _mm512_maskz_compress_pd(keep, dy));
+    _mm512_storeu_pd(odz + m, _mm512_maskz_compress_pd(keep, dz));
+    _mm512_storeu_pd(or2 + m, _mm512_maskz_compress_pd(keep, r2));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(oj + m), _mm256_maskz_compress_epi32(keep, vj));
+    m += unsigned(__builtin_popcount(unsigned(keep)));
+  }
+#else
+  for (std::uint32_t k = begin; k < end; ++k) {
+    double dx = xi[0] - X[k], dy = xi[1] - Y[k], dz = xi[2] - Z[k];
+    img.apply(dx, dy, dz);
+    const double r2 = (dx * dx + dy * dy) + dz * dz;
+    // Branch-free compaction: always write, advance only when kept (the test is unpredictable).
+    oj[m] = I[k];
+    odx[m] = dx; ody[m] = dy; odz[m] = dz; or2[m] = r2;
+    bool keep = r2 < R2;
+    if constexpr (Symmetric) keep = (keep | (r2 < Hc[k] * Hc[k])) & (I[k] != self);
+    m += keep;
+  }
+#endif
+  s.n = m;
+}
+
+/// The entries of `in` with r2 < H2, left-packed into `out` (reserved for in.n entries).
+inline void select_within(const Selection& in, double H2, Selection& out) {
+  const std::size_t n = in.n;
+  std::size_t m = 0;
+  const std::uint32_t* ij = in.j.data();
+  const double *idx = in.dx.data(), *idy = in.dy.data(), *idz = in.dz.data(), *ir2 = in.r2.data();
+  std::uint32_t* oj = out.j.data();
+  double *odx = out.dx.data(), *ody = out.dy.data(), *odz = out.dz.data(), *or2 = out.r2.data();
+#ifdef PESPH_SELECT_AVX512
+  const __m512d vH2 = _mm512_set1_pd(H2);
+  for (std::size_t k = 0; k < n; k += 8) {
+    const std::size_t left = n - k;
+    const __mmask8 tail = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    const __m512d r2 = _mm512_maskz_loadu_pd(tail, ir2 + k);
+    const __mmask8 keep = _mm512_mask_cmp_pd_mask(tail, r2, vH2, _CMP_LT_OQ);
+    _mm512_storeu_pd(or2 + m, _mm512_maskz_compress_pd(keep, r2));
+    _mm512_storeu_pd(odx + m, _mm512_maskz_compress_pd(keep, _mm512_maskz_loadu_pd(tail, idx + k)));
+    _mm512_storeu_pd(ody + m, _mm512_maskz_compress_pd(keep, _mm512_maskz_loadu_pd(tail, idy + k)));
+    _mm512_storeu_pd(odz + m, _mm512_maskz_compress_pd(keep, _mm512_maskz_loadu_pd(tail, idz + k)));
+    const __m256i vj = _mm256_maskz_loadu_epi32(tail, ij + k);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(oj + m), _mm256_maskz_compress_epi32(keep, vj));
+    m += unsigned(__builtin_popcount(unsigned(keep)));
+  }
+#else
+  for (std::size_t k = 0; k < n; ++k) {
+    oj[m] = ij[k]; odx[m] = idx[k]; ody[m] = idy[k]; odz[m] = idz[k]; or2[m] = ir2[k];
+    m += ir2[k] < H2;
+  }
+#endif
+  out.n = m;
+}
+
+}  // namespace pesph
+
+namespace pesph {
+
+/// out[k] = base[idx[k]] for k < n (out padded by select_pad): packs one field of the selected
+/// neighbours contiguously, so that the pair loops read streams instead of indexed loads (the
+/// compiler does not vectorise those with hardware gathers).
+inline void pack_field(const double* __restrict base, const std::uint32_t* __restrict idx, std::size_t n,
+                       double* __restrict out) {
+#ifdef PESPH_SELECT_AVX512
+  for (std::size_t k = 0; k < n; k += 8) {
+    const __m256i vi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(idx + k));
+    const std::size_t left = n - k;
+    const __mmask8 tail = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    _mm512_storeu_pd(out + k, _mm512_mask_i32gather_pd(_mm512_setzero_pd(), tail, vi, base, 8));
+  }
+#else
+  for (std::size_t k = 0; k < n; ++k) out[k] = base[idx[k]];
+#endif
+}
+
+/// The three components of a 3-vector field (x, y, z interleaved) of the selected neighbours.
+inline void pack_vec3(const double* __restrict base, const std::uint32_t* __restrict idx, std::size_t n,
+                      double* __restrict ox, double* __restrict oy, double* __restrict oz) {
+#ifdef PESPH_SELECT_AVX512
+  const __m256i three = _mm256_set1_epi32(3);
+  for (std::size_t k = 0; k < n; k += 8) {
+    const __m256i vi = _mm256_mullo_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(idx + k)), three);
+    const std::size_t left = n - k;
+    const __mmask8 tail = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    _mm512_storeu_pd(ox + k, _mm512_mask_i32gather_pd(_mm512_setzero_pd(), tail, vi, base, 8));
+    _mm512_storeu_pd(oy + k, _mm512_mask_i32gather_pd(_mm512_setzero_pd(), tail, vi, base + 1, 8));
+    _mm512_storeu_pd(oz + k, _mm512_mask_i32gather_pd(_mm512_setzero_pd(), tail, vi, base + 2, 8));
+  }
+#else
+  for (std::size_t k = 0; k < n; ++k) {
+    ox[k] = base[3 * std::size_t(idx[k])];
+    oy[k] = base[3 * std::size_t(idx[k]) + 1];
+    oz[k] = base[3 * std::size_t(idx[k]) + 2];
+  }
+#endif
+}
+
+}  // namespace pesph
