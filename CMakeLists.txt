@@ -30,7 +30,20 @@ nanobind_add_module(_engine NB_STATIC NOSTRIP
 )
 target_include_directories(_engine PRIVATE cpp/include)
 target_link_libraries(_engine PRIVATE OpenMP::OpenMP_CXX)
-# -O3 with the portable x86-64-v2 baseline (SSE4.2); -march=native would make wheels machine-specific.
-target_compile_options(_engine PRIVATE -O3 -march=native -fno-math-errno -Wall -Wextra -Wno-unused-parameter)
+# The engine is built where it runs (pip install . on the user's machine, as SWIFT and GADGET are
+# configured), so by default it is tuned to that CPU: -march=native enables AVX-512/AVX2 for the
+# vectorised neighbour selection and pair loops (cpp/include/pesph/select.hpp; 1.7-2x faster
+# than the portable baseline, docs/performance.md). PESPH_NATIVE=OFF builds the portable x86-64
+# baseline (scalar fallback paths), e.g. for a binary shared by different machines:
+#   pip install . -Ccmake.define.PESPH_NATIVE=OFF
+option(PESPH_NATIVE "tune the engine to the build machine's CPU (-march=native)" ON)
+target_compile_options(_engine PRIVATE -O3 -fno-math-errno -Wall -Wextra -Wno-unused-parameter)
+if(PESPH_NATIVE)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native PESPH_HAS_MARCH_NATIVE)
+  if(PESPH_HAS_MARCH_NATIVE)
+    target_compile_options(_engine PRIVATE -march=native)
+  endif()
+endif()
 
 install(TARGETS _engine LIBRARY DESTINATION pesph)

@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
-cmake -S . -B build/dev -G Ninja -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE="$("$PY" -c 'import sys; print(sys.executable)')" >/dev/null
+# PESPH_NATIVE=OFF bash tools/build_inplace.sh builds the portable (scalar-fallback) engine.
+cmake -S . -B build/dev -G Ninja -DCMAKE_BUILD_TYPE=Release -DPESPH_NATIVE="${PESPH_NATIVE:-ON}" -DPython_EXECUTABLE="$("$PY" -c 'import sys; print(sys.executable)')" >/dev/null
 cmake --build build/dev -j 2
 # Replace atomically (new inode): processes that have the old module mapped keep running.
 for so in build/dev/_engine*.so; do cp "$so" "src/pesph/.$(basename "$so").tmp" && mv -f "src/pesph/.$(basename "$so").tmp" "src/pesph/$(basename "$so")"; done

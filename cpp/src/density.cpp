@@ -50,6 +50,7 @@ struct NeighbourList : Selection {
   mutable Selection inside;              ///< scratch: the entries inside the current H
   mutable std::vector<double> packed;    ///< scratch: m, m A^(1/gamma), v of those (5 arrays)
   mutable std::size_t stride = 0;
+  std::vector<std::uint32_t> ranges;     ///< scratch: the candidate ranges within reach
 };
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
@@ -62,8 +63,9 @@ inline void filter_candidates(const Tree& tree, const Particles& p, const MinIma
   nl.n = 0;
   const double* xi = &p.pos[3 * i];
   const double R2 = R * R;
-  for (const LeafRange& lr : c.ranges) {
-    if (tree.point_dist2(xi, tree.nodes[lr.node]) >= R2) continue;
+  const std::size_t nr = select_ranges<false>(c, xi, R, img, nl.ranges);
+  for (std::size_t k = 0; k < nr; ++k) {
+    const LeafRange& lr = c.ranges[nl.ranges[k]];
     select_range<false>(c, lr.begin, lr.end, xi, R2, 0, img, nl);
   }
 }

@@ -182,6 +182,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
     CandidateList cand;
     Selection sel;
     PackedNeighbours nb;
+    std::vector<std::uint32_t> near;
 #pragma omp for schedule(dynamic, 4)
     for (std::size_t l = 0; l < leaves.size(); ++l) {
       const TreeNode& leaf = e.tree.nodes[leaves[l]];
@@ -198,10 +199,9 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
         // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), packed (select.hpp), so
         // that the unpredictable in/out test does not stall the physics pass below.
         sel.n = 0;
-        for (const LeafRange& lr : cand.ranges) {
-          const TreeNode& cl = e.tree.nodes[lr.node];
-          const double R = std::max(Hi, cl.h_max);
-          if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
+        const std::size_t nr = select_ranges<true>(cand, &p.pos[3 * i], Hi, img, near);
+        for (std::size_t k = 0; k < nr; ++k) {
+          const LeafRange& lr = cand.ranges[near[k]];
           select_range<true>(cand, lr.begin, lr.end, &p.pos[3 * i], Hi * Hi, i, img, sel);
         }
         // Pass 2: the pair terms.

@@ -243,6 +243,15 @@ void Tree::gather_soa(const std::array<double, 3>& lo, const std::array<double, 
         }
       }
       c.ranges.push_back({std::int32_t(&nd - nodes.data()), std::uint32_t(begin), std::uint32_t(n)});
+      const std::size_t r = c.ranges.size() - 1;
+      if (c.bcx.size() < r + 9) {
+        const std::size_t cap = 2 * r + 64;
+        for (auto* v : {&c.bcx, &c.bcy, &c.bcz, &c.bex, &c.bey, &c.bez, &c.bh}) v->resize(cap);
+      }
+      c.bcx[r] = 0.5 * (nd.lo[0] + nd.hi[0]); c.bex[r] = 0.5 * (nd.hi[0] - nd.lo[0]);
+      c.bcy[r] = 0.5 * (nd.lo[1] + nd.hi[1]); c.bey[r] = 0.5 * (nd.hi[1] - nd.lo[1]);
+      c.bcz[r] = 0.5 * (nd.lo[2] + nd.hi[2]); c.bez[r] = 0.5 * (nd.hi[2] - nd.lo[2]);
+      c.bh[r] = nd.h_max;
     } else {
       for (int cc = nd.n_children - 1; cc >= 0; --cc) stack[top++] = nd.child_first + cc;
     }

@@ -10,6 +10,8 @@
 // branch-free scalar loop does the same. Both paths select the same set and compute dx, r2 with
 // the same operations (exact mirror images for the i-j and j-i evaluations of a pair).
 #pragma once
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -17,6 +19,8 @@
 #if defined(__AVX512F__) && defined(__AVX512VL__)
 #include <immintrin.h>
 #define PESPH_SELECT_AVX512 1
+// GCC 12 warns inside its own AVX-512 max/min intrinsics (an undefined pass-through operand).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
 
 #include "tree.hpp"
@@ -103,6 +107,63 @@ inline void select_range(const CandidateList& c, std::uint32_t begin, std::uint3
   }
 #endif
   s.n = m;
+}
+
+/// The ranges of candidate list `c` whose leaf box comes within R of point xi, where
+/// R = radius, or (Symmetric) R = max(radius, the leaf's max H): written to `out` (capacity
+/// ranges + select_pad), count returned. Same box distance as Tree::point_dist2.
+template <bool Symmetric>
+inline std::size_t select_ranges(const CandidateList& c, const double* xi, double radius, const MinImage& img,
+                                 std::vector<std::uint32_t>& out) {
+  const std::size_t nr = c.ranges.size();
+  if (out.size() < nr + select_pad) out.resize(nr + select_pad);
+  std::uint32_t* o = out.data();
+  std::size_t m = 0;
+#ifdef PESPH_SELECT_AVX512
+  const __m512d px = _mm512_set1_pd(xi[0]), py = _mm512_set1_pd(xi[1]), pz = _mm512_set1_pd(xi[2]);
+  const __m512d Lx = _mm512_set1_pd(img.L[0]), Ly = _mm512_set1_pd(img.L[1]), Lz = _mm512_set1_pd(img.L[2]);
+  const __m512d hx = _mm512_set1_pd(img.half[0]), hy = _mm512_set1_pd(img.half[1]), hz = _mm512_set1_pd(img.half[2]);
+  const __m512d vr = _mm512_set1_pd(radius), zero = _mm512_set1_pd(0.0);
+  const __m512d sign = _mm512_set1_pd(-0.0);
+  __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256i eight = _mm256_set1_epi32(8);
+  auto axis = [&](__m512d p, const double* cc, const double* ee, __m512d L, __m512d half, __mmask8 tail) {
+    __m512d d = _mm512_andnot_pd(sign, _mm512_sub_pd(p, _mm512_maskz_loadu_pd(tail, cc)));  // |x - c|
+    if (img.on) d = _mm512_mask_sub_pd(d, _mm512_cmp_pd_mask(d, half, _CMP_GT_OQ), L, d);
+    d = _mm512_max_pd(_mm512_sub_pd(d, _mm512_maskz_loadu_pd(tail, ee)), zero);
+    return _mm512_mul_pd(d, d);
+  };
+  for (std::size_t k = 0; k < nr; k += 8) {
+    const std::size_t left = nr - k;
+    const __mmask8 tail = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1u);
+    const __m512d d2 = _mm512_add_pd(_mm512_add_pd(axis(px, c.bcx.data() + k, c.bex.data() + k, Lx, hx, tail),
+                                                   axis(py, c.bcy.data() + k, c.bey.data() + k, Ly, hy, tail)),
+                                     axis(pz, c.bcz.data() + k, c.bez.data() + k, Lz, hz, tail));
+    __m512d R = vr;
+    if constexpr (Symmetric) R = _mm512_max_pd(R, _mm512_maskz_loadu_pd(tail, c.bh.data() + k));
+    const __mmask8 keep = _mm512_mask_cmp_pd_mask(tail, d2, _mm512_mul_pd(R, R), _CMP_LT_OQ);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + m), _mm256_maskz_compress_epi32(keep, iota));
+    m += unsigned(__builtin_popcount(unsigned(keep)));
+    iota = _mm256_add_epi32(iota, eight);
+  }
+#else
+  const double* cs[3] = {c.bcx.data(), c.bcy.data(), c.bcz.data()};
+  const double* es[3] = {c.bex.data(), c.bey.data(), c.bez.data()};
+  for (std::size_t r = 0; r < nr; ++r) {
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      double d = std::abs(xi[k] - cs[k][r]);
+      if (img.on && d > img.half[k]) d = img.L[k] - d;
+      d -= es[k][r];
+      if (d > 0.0) d2 += d * d;
+    }
+    double R = radius;
+    if constexpr (Symmetric) R = std::max(R, c.bh[r]);
+    o[m] = std::uint32_t(r);
+    m += d2 < R * R;
+  }
+#endif
+  return m;
 }
 
 /// The entries of `in` with r2 < H2, left-packed into `out` (reserved for in.n entries).

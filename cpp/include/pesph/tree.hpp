@@ -47,6 +47,9 @@ struct CandidateList {
   std::vector<std::uint32_t> idx;
   std::vector<double> x, y, z, h;
   std::vector<LeafRange> ranges;
+  /// Per range: its leaf box as centre and half-width, and the leaf's max H (SoA, padded), so
+  /// that one particle tests all ranges of the list in a vectorised pass (select.hpp).
+  std::vector<double> bcx, bcy, bcz, bex, bey, bez, bh;
   std::size_t n = 0;
 };
 
