@@ -72,7 +72,8 @@ Restarts:
   every_wall_minutes: 60.0    # wall-clock minutes between periodic restart dumps; 0 for none
 
 Tree:
-  leaf_size: 32               # particles per tree leaf / active group (32: fastest measured, docs/performance.md)
+  leaf_size: 32               # particles per tree leaf: skip granularity of the SPH candidate lists and the gravity walk's direct-summation unit
+  group_size: 256             # particles per SPH group sharing one candidate-neighbour list (docs/performance.md)
   rebuild_fraction: 0.1       # full tree rebuild once the particle updates since the last exceed this fraction of N; refresh bounds in between (GADGET TreeDomainUpdateFrequency); 0: every step
 
 Gravity:                      # docs/gravity.md

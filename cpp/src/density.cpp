@@ -158,7 +158,7 @@ struct LocalBuffers {
 };
 
 template <class K, bool CD10>
-std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, bool all,
+std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, bool all,
                          const std::vector<double>& mS) {
   Particles& p = e.p;
   const EngineParams& prm = e.prm;
@@ -172,19 +172,18 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
   {
     LocalBuffers buf;
 #pragma omp for schedule(dynamic, 4)
-    for (std::size_t l = 0; l < leaves.size(); ++l) {
-      const TreeNode& leaf = e.tree.nodes[leaves[l]];
-      double Hmax = 0.0;
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
-        if ((all || p.active[i]) && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
-      if (Hmax <= 0.0) continue;
-      // Margin so that most h iterations stay inside the one candidate list of the leaf.
+    for (std::size_t l = 0; l < groups.size(); ++l) {
+      const TreeNode& group = e.tree.nodes[groups[l]];
+      std::array<double, 3> glo, ghi;
+      double Hmax;
+      if (!active_extent(p, group, all, glo, ghi, Hmax)) continue;
+      // Margin so that most h iterations stay inside the one candidate list of the group.
       double Rc = 1.15 * Hmax;
-      e.tree.gather_soa(leaf.lo, leaf.hi, Rc, false, false, p, buf.cand);
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
+      e.tree.gather_soa(glo, ghi, Rc, false, false, p, buf.cand);
+      for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
         if (!(all || p.active[i]) || !p.is_gas(i)) continue;
         double H = p.h[i], lo = 0.0, hi = 0.0;  // hi = 0: no upper bracket yet
-        // The leaf's candidates hold every particle within Rc of any point of the leaf box, so
+        // The group's candidates hold every particle within Rc of its active particles' box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
         double R_cover = std::min(Rc, 1.15 * H);
         filter_candidates(e.tree, p, img, i, R_cover, buf.cand, buf.nl);
@@ -281,10 +280,10 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& leaves, boo
 }
 
 template <class K>
-std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& leaves, bool all,
+std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& groups, bool all,
                                   const std::vector<double>& mS) {
-  if (e.prm.viscosity_e == Viscosity::cd10) return density_loop<K, true>(e, leaves, all, mS);
-  return density_loop<K, false>(e, leaves, all, mS);
+  if (e.prm.viscosity_e == Viscosity::cd10) return density_loop<K, true>(e, groups, all, mS);
+  return density_loop<K, false>(e, groups, all, mS);
 }
 
 }  // namespace
@@ -297,13 +296,13 @@ std::size_t Engine::density(bool all) {
   const double ginv = 1.0 / prm.gamma;
 #pragma omp parallel for schedule(static)
   for (std::size_t j = 0; j < p.n; ++j) mS_[j] = p.mass[j] * std::pow(p.entropy_pred[j], ginv);
-  const auto leaves_used = all ? tree.groups : active_groups();
+  const auto groups_used = all ? tree.groups : active_groups();
   std::size_t it = 0;
   switch (prm.kernel_e) {
-    case kernels::KernelType::cubic: it = density_dispatch_cd10<kernels::Cubic>(*this, leaves_used, all, mS_); break;
-    case kernels::KernelType::quintic: it = density_dispatch_cd10<kernels::Quintic>(*this, leaves_used, all, mS_); break;
-    case kernels::KernelType::wendland_c2: it = density_dispatch_cd10<kernels::WendlandC2>(*this, leaves_used, all, mS_); break;
-    case kernels::KernelType::wendland_c4: it = density_dispatch_cd10<kernels::WendlandC4>(*this, leaves_used, all, mS_); break;
+    case kernels::KernelType::cubic: it = density_dispatch_cd10<kernels::Cubic>(*this, groups_used, all, mS_); break;
+    case kernels::KernelType::quintic: it = density_dispatch_cd10<kernels::Quintic>(*this, groups_used, all, mS_); break;
+    case kernels::KernelType::wendland_c2: it = density_dispatch_cd10<kernels::WendlandC2>(*this, groups_used, all, mS_); break;
+    case kernels::KernelType::wendland_c4: it = density_dispatch_cd10<kernels::WendlandC4>(*this, groups_used, all, mS_); break;
   }
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {

@@ -170,7 +170,7 @@ ForceSums pair_terms(PackedNeighbours& nb, const ForceSelf& me, std::size_t npai
 }
 
 template <class K, bool Conduction>
-void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
+void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
   Particles& p = e.p;
   const EngineParams& prm = e.prm;
   const double dcl = prm.density_contrast_limit, alpha_c = prm.alpha_cond;
@@ -184,16 +184,15 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
     PackedNeighbours nb;
     std::vector<std::uint32_t> near;
 #pragma omp for schedule(dynamic, 4)
-    for (std::size_t l = 0; l < leaves.size(); ++l) {
-      const TreeNode& leaf = e.tree.nodes[leaves[l]];
-      double Hmax = 0.0;
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
-        if (p.active[i] && p.is_gas(i)) Hmax = std::max(Hmax, p.h[i]);
-      if (Hmax <= 0.0) continue;
-      e.tree.gather_soa(leaf.lo, leaf.hi, Hmax, true, true, p, cand);
+    for (std::size_t l = 0; l < groups.size(); ++l) {
+      const TreeNode& group = e.tree.nodes[groups[l]];
+      std::array<double, 3> glo, ghi;
+      double Hmax;
+      if (!active_extent(p, group, false, glo, ghi, Hmax)) continue;
+      e.tree.gather_soa(glo, ghi, Hmax, true, true, p, cand);
       sel.reserve(cand.n);
       nb.reserve(cand.n);
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
+      for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
         if (!p.active[i] || !p.is_gas(i)) continue;
         const double Hi = p.h[i];
         // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), packed (select.hpp), so
@@ -228,20 +227,20 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& leaves) {
 }
 
 template <class K>
-void force_dispatch(Engine& e, const std::vector<std::int32_t>& leaves) {
-  if (e.prm.conduction) force_loop<K, true>(e, leaves);
-  else force_loop<K, false>(e, leaves);
+void force_dispatch(Engine& e, const std::vector<std::int32_t>& groups) {
+  if (e.prm.conduction) force_loop<K, true>(e, groups);
+  else force_loop<K, false>(e, groups);
 }
 
 }  // namespace
 
 void Engine::force() {
-  const auto leaves_used = active_groups();
+  const auto groups_used = active_groups();
   switch (prm.kernel_e) {
-    case kernels::KernelType::cubic: force_dispatch<kernels::Cubic>(*this, leaves_used); break;
-    case kernels::KernelType::quintic: force_dispatch<kernels::Quintic>(*this, leaves_used); break;
-    case kernels::KernelType::wendland_c2: force_dispatch<kernels::WendlandC2>(*this, leaves_used); break;
-    case kernels::KernelType::wendland_c4: force_dispatch<kernels::WendlandC4>(*this, leaves_used); break;
+    case kernels::KernelType::cubic: force_dispatch<kernels::Cubic>(*this, groups_used); break;
+    case kernels::KernelType::quintic: force_dispatch<kernels::Quintic>(*this, groups_used); break;
+    case kernels::KernelType::wendland_c2: force_dispatch<kernels::WendlandC2>(*this, groups_used); break;
+    case kernels::KernelType::wendland_c4: force_dispatch<kernels::WendlandC4>(*this, groups_used); break;
   }
 }
 

@@ -49,7 +49,7 @@ struct EngineParams {
   bool periodic = false;
   std::array<double, 3> box_size{1.0, 1.0, 1.0};
   int leaf_size = 32;   ///< particles per tree leaf (skip granularity of candidate lists)
-  int group_size = 64;  ///< particles per SPH group sharing one candidate list (docs/performance.md)
+  int group_size = 256;  ///< particles per SPH group sharing one candidate list (docs/performance.md)
   double density_contrast_limit = 100.0;  ///< PESPH clamp of x_i/x_j in the grad-h term
   /// Full tree rebuild (Morton sort) once the particles updated since the last one exceed this
   /// fraction of N; in between the tree is refreshed (GADGET's TreeDomainUpdateFrequency). 0: every step.

@@ -11,6 +11,7 @@
 // the same operations (exact mirror images for the i-j and j-i evaluations of a pair).
 #pragma once
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -42,6 +43,28 @@ struct Selection {
     j.resize(c); dx.resize(c); dy.resize(c); dz.resize(c); r2.resize(c);
   }
 };
+
+/// The active gas particles of a group: their tight bounding box and largest support. The
+/// group's candidate list is gathered around this box, not the group's, so that a group with a
+/// single active particle (deep time-step hierarchies) gathers no more than that particle needs.
+/// Returns false when the group has no active gas particle.
+inline bool active_extent(const Particles& p, const TreeNode& g, bool all, std::array<double, 3>& lo,
+                          std::array<double, 3>& hi, double& Hmax) {
+  Hmax = 0.0;
+  lo = {1e300, 1e300, 1e300};
+  hi = {-1e300, -1e300, -1e300};
+  bool any = false;
+  for (std::uint32_t i = g.first; i < g.first + g.count; ++i) {
+    if (!(all || p.active[i]) || !p.is_gas(i)) continue;
+    any = true;
+    Hmax = std::max(Hmax, p.h[i]);
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], p.pos[3 * i + k]);
+      hi[k] = std::max(hi[k], p.pos[3 * i + k]);
+    }
+  }
+  return any && Hmax > 0.0;
+}
 
 /// Append to `s` the candidates k in [begin, end) with r2 < R2 (Symmetric: r2 < R2 or
 /// r2 < h[k]^2, and idx[k] != self).

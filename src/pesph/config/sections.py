@@ -184,7 +184,12 @@ class Restarts:
 class Tree:
     """Neighbour tree."""
 
-    leaf_size: int = param(32, "particles per tree leaf / active group (32: fastest measured, docs/performance.md)", ge=1)
+    leaf_size: int = param(32, "particles per tree leaf: the granularity at which a particle skips "
+                               "parts of its group's candidate list, and the gravity walk's "
+                               "direct-summation unit (docs/performance.md)", ge=1, le=256)
+    group_size: int = param(256, "particles per SPH group: the topmost tree nodes with at most this "
+                                 "many particles share one candidate-neighbour list "
+                                 "(docs/performance.md)", ge=1, le=4096)
     rebuild_fraction: float = param(0.1, "full tree rebuild (Morton sort) once the particle "
                                          "updates since the last exceed this fraction of N; "
                                          "refresh the bounds in between (GADGET's "
