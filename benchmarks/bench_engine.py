@@ -46,10 +46,15 @@ def uniform_box(n: int, seed: int = 0) -> np.ndarray:
     return (pos + rng.uniform(-0.2, 0.2, pos.shape) / n) % 1.0
 
 
+def random_box(n: int, seed: int = 0) -> np.ndarray:
+    """Poisson (uniform random) positions: density fluctuations of sqrt(N_ngb) in every kernel."""
+    return np.random.default_rng(seed).random((n**3, 3))
+
+
 def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscosity: str = "mm97",
-             leaf_size: int | None = None, group_size: int | None = None) -> dict:
+             leaf_size: int | None = None, group_size: int | None = None, dist: str = "lattice") -> dict:
     _engine.set_num_threads(threads)
-    pos = uniform_box(n)
+    pos = uniform_box(n) if dist == "lattice" else random_box(n)
     N = len(pos)
     rng = np.random.default_rng(1)
     vel = rng.normal(0, 0.01, pos.shape)
@@ -61,7 +66,9 @@ def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscos
     p.periodic = True
     p.box_size = [1.0, 1.0, 1.0]
     p.time_end = 1.0
-    p.dt_max = 1e-3  # one global step: every particle active every step
+    # One global step: every particle active every step (the random box's pressure noise gives
+    # large accelerations, hence the smaller cap there).
+    p.dt_max = 1e-3 if dist == "lattice" else 1e-5
     if leaf_size:
         p.leaf_size = leaf_size
     if group_size:
@@ -104,7 +111,7 @@ def run_case(n: int, kernel: str, n_ngb: float, threads: int, steps: int, viscos
         "ns_per_force_interaction_thread": 1e9 * med["force"] * threads / force_inter,
         "ns_per_density_interaction_thread": 1e9 * med["density"] * threads / dens_inter,
         "bytes_per_particle": mem_per_particle, "rss_bytes_per_particle": rss_per_particle,
-        "viscosity": viscosity, "leaf_size": p.leaf_size, "group_size": p.group_size,
+        "viscosity": viscosity, "leaf_size": p.leaf_size, "group_size": p.group_size, "dist": dist,
     }
 
 
@@ -117,6 +124,8 @@ def main() -> None:
     ap.add_argument("--viscosity", default="mm97", choices=["constant", "mm97", "cd10"])
     ap.add_argument("--leaf-size", type=int, default=None, help="tree leaf size (default: the engine's)")
     ap.add_argument("--group-size", type=int, default=None, help="SPH group size (default: the engine's)")
+    ap.add_argument("--dist", choices=["lattice", "random"], default="lattice",
+                    help="jittered lattice (default) or Poisson random positions")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}")
@@ -127,7 +136,7 @@ def main() -> None:
         for spec in a.kernels:
             kernel, ngb = spec.split(":")
             for t in a.threads:
-                r = run_case(n, kernel, float(ngb), t, a.steps, a.viscosity, a.leaf_size, a.group_size)
+                r = run_case(n, kernel, float(ngb), t, a.steps, a.viscosity, a.leaf_size, a.group_size, a.dist)
                 out.append(r)
                 vals = (r["N"], kernel, ngb, t, f"{r['step_s']:.3f}", f"{r['us_per_particle_step']:.2f}",
                         f"{r['density_interactions_per_s'] / 1e6:.1f}", f"{r['force_interactions_per_s'] / 1e6:.1f}",
