@@ -169,6 +169,32 @@ def test_relative_criterion_accuracy_and_convergence(isolated):
     assert np.array_equal(tree(pos, m, eps, theta=0.5, acc_old=np.zeros_like(pos))["acc"], bh["acc"])
 
 
+def test_grouped_walk_is_at_least_as_accurate_as_the_per_particle_walk(isolated, periodic_set):
+    # The grouped walk (one walk per leaf, conservative opening for the whole leaf box, the
+    # default for isolated gravity) opens more nodes than the per-particle walk: its p99 error
+    # must not be larger, with more interactions. Measured (N = 3000, leaf 16, theta 0.5):
+    # see docs/gravity.md; TreePM short range of the clustered periodic set (forced grouped, err_tol
+    # 0.005 after theta 0.5) likewise.
+    name, pos, m, eps, ref, _ = isolated
+    per = tree(pos, m, eps, theta=0.5, grouped=False)
+    grp = tree(pos, m, eps, theta=0.5, grouped=True)
+    auto = tree(pos, m, eps, theta=0.5)
+    assert np.array_equal(auto["acc"], grp["acc"])  # grouped is the isolated default
+    e_per, e_grp = (np.percentile(rel_err(o["acc"], ref), 99) for o in (per, grp))
+    assert e_grp <= e_per and grp["interactions"] > per["interactions"], (name, e_per, e_grp)
+    assert np.percentile(np.abs(grp["pot"] - per["pot"]) / np.abs(per["pot"]), 99) < 1e-3
+    ppos, pm, peps, _ = periodic_set
+    r_s = 1.25 / NMESH
+    kw = dict(r_split=r_s, r_cut_factor=4.5, periodic=True, box=[1, 1, 1])
+    exact = tree(ppos, pm, peps, theta=1e-6, leaf_size=1, grouped=False, **kw)["acc"]
+    errs = []
+    for g in (False, True):
+        a_old = tree(ppos, pm, peps, theta=0.5, grouped=g, **kw)["acc"]
+        out = tree(ppos, pm, peps, err_tol=0.005, acc_old=a_old, grouped=g, **kw)
+        errs.append(np.percentile(rel_err(out["acc"], exact), 99))
+    assert errs[1] <= errs[0] < 0.02, errs  # measured 1.47e-2 (per particle), 1.31e-2 (grouped)
+
+
 def test_potential_against_direct(isolated):
     # p99 relative potential error at theta 0.5 measured 2.3e-4 / 2.5e-4 (uniform / plummer)
     name, pos, m, eps, _, ref_pot = isolated
@@ -245,19 +271,21 @@ def test_pair_force_is_the_spline_softened_newtonian():
         assert a == pytest.approx((ph[1] - ph[0]) / (2 * dr), rel=1e-6)
 
 
-def test_split_pair_force():
+@pytest.mark.parametrize("grouped", [False, True])
+def test_split_pair_force(grouped):
     # With r_split the pair force is the softened force times erfc(u) + 2u/sqrt(pi) exp(-u^2), the
-    # potential times erfc(u); zero beyond r_cut.
+    # potential times erfc(u); zero beyond r_cut. The per-particle walk takes the factors from its
+    # Hermite table, the grouped walk from the erfcx series (gravity.cpp): both to 1e-12.
     r_s, eps = 0.02, 0.002
     for r in (0.003, 0.01, 0.02, 0.05, 0.085):
         pos = np.array([[0.5, 0.5, 0.5], [0.5, 0.5 - r, 0.5]])
-        out = tree(pos, np.ones(2), np.full(2, eps), r_split=r_s, r_cut_factor=4.5)
+        out = tree(pos, np.ones(2), np.full(2, eps), r_split=r_s, r_cut_factor=4.5, grouped=grouped)
         fac, phi = spline_fac_phi(np.array(r), 2.8 * eps)
         fs, ps = short_range_factors(r, r_s)
         assert -out["acc"][0, 1] == pytest.approx(G * fac * fs * r, rel=1e-12)
         assert out["pot"][0] == pytest.approx(G * phi * ps, rel=1e-12)
     pos = np.array([[0.5, 0.5, 0.5], [0.5, 0.5 - 0.091, 0.5]])
-    out = tree(pos, np.ones(2), np.full(2, eps), r_split=r_s, r_cut_factor=4.5)
+    out = tree(pos, np.ones(2), np.full(2, eps), r_split=r_s, r_cut_factor=4.5, grouped=grouped)
     assert np.all(out["acc"] == 0) and np.all(out["pot"] == 0)
 
 
@@ -285,12 +313,14 @@ def test_ewald_reference_is_independent_of_its_split():
     assert np.percentile(rel_err(a, b), 99) < 1e-3  # measured 1.7e-4 (the clustered set: 1.8e-4)
 
 
-def test_periodic_short_range_exact_limit(periodic_set):
+@pytest.mark.parametrize("grouped", [False, True])
+def test_periodic_short_range_exact_limit(periodic_set, grouped):
     # leaf_size 1 and theta -> 0: every accepted node is one particle, so the walk must reproduce the
     # direct minimum-image sum of the short-range pair force with the same cut, to rounding.
     pos, m, eps, _ = periodic_set
     r_s = 1.25 / NMESH
-    out = tree(pos, m, eps, theta=1e-6, leaf_size=1, r_split=r_s, r_cut_factor=4.5, periodic=True, box=[1, 1, 1])
+    out = tree(pos, m, eps, theta=1e-6, leaf_size=1, r_split=r_s, r_cut_factor=4.5, periodic=True, box=[1, 1, 1],
+               grouped=grouped)
     ref, pref = direct(pos, m, eps, r_s=r_s, r_cut=4.5 * r_s, box=1.0)
     scale = np.linalg.norm(ref, axis=1)
     assert np.all(rel_err(out["acc"], ref) < 1e-10 + 1e-12 / scale)

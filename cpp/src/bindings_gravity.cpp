@@ -40,7 +40,7 @@ nb::object owned_numpy(std::vector<T>&& v, std::size_t n, int dim) {
 
 nb::dict tree_gravity_py(CArr pos, CArr mass, CArr eps, double G, double theta, double err_tol, double r_split,
                          double r_cut_factor, bool periodic, std::array<double, 3> box, int leaf_size,
-                         nb::object acc_old, int max_order) {
+                         nb::object acc_old, int max_order, nb::object grouped) {
   const std::size_t n = mass.size();
   const double* x = checked(pos, 3 * n, "pos");
   const double* m = checked(mass, n, "mass");
@@ -69,6 +69,7 @@ nb::dict tree_gravity_py(CArr pos, CArr mass, CArr eps, double G, double theta, 
   gp.periodic = periodic;
   gp.box = box;
   gp.max_order = max_order;
+  gp.grouped = grouped.is_none() ? -1 : (nb::cast<bool>(grouped) ? 1 : 0);
 
   pesph::Particles p;
   p.resize(n);  // every array: Tree::build permutes them all
@@ -136,10 +137,12 @@ void bind_gravity(nb::module_& m) {
   m.def("tree_gravity", &tree_gravity_py, "pos"_a, "mass"_a, "eps"_a, "G"_a = d.G, "theta"_a = d.theta,
         "err_tol"_a = d.err_tol, "r_split"_a = d.r_split, "r_cut_factor"_a = d.r_cut_factor,
         "periodic"_a = d.periodic, "box"_a = d.box, "leaf_size"_a = 16, "acc_old"_a = nb::none(),
-        "max_order"_a = d.max_order,
+        "max_order"_a = d.max_order, "grouped"_a = nb::none(),
         "Tree gravity (docs/gravity.md): accelerations and potentials of all particles.\n\n"
         "pos (N,3), mass (N), eps (N) Plummer-equivalent softenings (spline support 2.8 eps); acc_old (N,3)\n"
         "switches to the relative opening criterion (Barnes-Hut otherwise). r_split > 0 gives the TreePM\n"
-        "short-range force, cut at r_cut_factor * r_split. Returns {acc (N,3), pot (N), interactions} in\n"
+        "short-range force, cut at r_cut_factor * r_split. grouped: True = one walk per leaf with\n"
+        "vectorised interaction lists, False = the reference walk per particle, None = grouped without\n"
+        "r_split, per particle with it. Returns {acc (N,3), pot (N), interactions} in\n"
         "the input order (pot excludes the self-interaction), and wall times t_tree, t_moments, t_walk [s].");
 }

@@ -14,6 +14,8 @@
 //    for a generic radial Green's function g(r) so that the same code serves 1/r and erfc(r/2r_s)/r.
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <stdexcept>
 
 #include "pesph/gravity.hpp"
@@ -56,6 +58,76 @@ inline void split_factors(double u, double f[4], double df[4]) {
   df[3] = -16.0 * kInvSqrtPi * u3 * u3 * E;
 }
 
+/// exp(x) for -708 < x <= 0, written so that vector loops can inline it (no libm call): x = k ln2
+/// + r with |r| <= ln2/2 (Cody & Waite split of ln2), exp(r) by its Taylor series to r^13
+/// (truncation < 1e-17), 2^k from the exponent bits. Relative error ~2e-16.
+inline double exp_nonpositive(double x) {
+  constexpr double log2e = 1.4426950408889634074, ln2_hi = 6.93147180369123816490e-01,
+                   ln2_lo = 1.90821492927058770002e-10;
+  const double kd = std::floor(x * log2e + 0.5);
+  const double r = (x - kd * ln2_hi) - kd * ln2_lo;
+  double p = 1.0 / 6227020800.0;  // 1/13!
+  constexpr double inv_fact[13] = {1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0,
+                                   1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0,
+                                   1.0 / 6.0, 0.5, 1.0, 1.0};
+#pragma GCC unroll 16
+  for (int q = 0; q < 13; ++q) p = p * r + inv_fact[q];
+  const std::int64_t k = std::int64_t(kd);
+  const std::uint64_t bits = std::uint64_t(k + 1023) << 52;
+  double scale;
+  std::memcpy(&scale, &bits, sizeof(double));
+  return p * scale;
+}
+
+/// Chebyshev coefficients of erfcx(u) = exp(u^2) erfc(u) on u in [0, 6] in the variable
+/// x = (t + 1/4) / (3/4), t = (u - 2) / (u + 2) (Schonfelder 1978's mapping); fitted for pesph
+/// to scipy.special.erfcx by tools/fit_erfcx.py, max relative error 4.4e-15.
+constexpr double kErfcxCheb[21] = {
+    4.62651061701537525e-01,
+    -4.45944590537599772e-01,
+    8.39224456318148904e-02,
+    -7.75945373481463571e-03,
+    -1.88082761534527908e-04,
+    9.37209106206051296e-05,
+    2.98349417060723043e-06,
+    -1.41105459738454139e-06,
+    -1.28427777755333665e-07,
+    1.82804603269685282e-08,
+    4.35903204191377911e-09,
+    4.98941243006826965e-11,
+    -9.75325686381160831e-11,
+    -1.41504832247129598e-11,
+    4.99453209710759388e-13,
+    4.59467696474831632e-13,
+    6.15176875137664456e-14,
+    -2.52521302098206055e-15,
+    -2.17921674540164156e-15,
+    -3.00077656531191457e-16,
+    9.63294718426531877e-18};
+
+/// The split factors f0..f3 of split_factors() without libm calls or table look-ups, for the
+/// vectorised loops of the grouped walk: erfc(u) = exp(-u^2) erfcx(u) with the series above
+/// (u clamped to 6, where erfc < 3e-17), relative error < 1e-14 for u <= 6.
+inline void split_factors_series(double u, double& f0, double& f1, double& f2, double& f3) {
+  const double uc = u < 6.0 ? u : 6.0;
+  const double t = (uc - 2.0) / (uc + 2.0);
+  const double x = (t + 0.25) * (1.0 / 0.75), x2 = 2.0 * x;
+  double b1 = 0.0, b2 = 0.0;
+#pragma GCC unroll 24
+  for (int k = 20; k >= 1; --k) {  // Clenshaw (unrolled, so that the enclosing loops vectorise)
+    const double b0 = x2 * b1 - b2 + kErfcxCheb[k];
+    b2 = b1;
+    b1 = b0;
+  }
+  const double ex = x * b1 - b2 + kErfcxCheb[0];
+  const double u2 = u * u, u3 = u2 * u;
+  const double E = exp_nonpositive(-u2);
+  f0 = E * ex;
+  f1 = f0 + 2.0 * kInvSqrtPi * u * E;
+  f2 = 3.0 * f1 + 4.0 * kInvSqrtPi * u3 * E;
+  f3 = 15.0 * f1 + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E;
+}
+
 /// Piecewise cubic Hermite table of f0..f3 on [0, u_max] (GADGET tabulates its short-range factors
 /// too; the Hermite form with exact derivatives keeps the interpolation error below ~1e-12, well under
 /// the walk's own errors, instead of calling erfc and exp per interaction). Beyond the table the
@@ -95,7 +167,6 @@ class SplitTable {
     const double* c = &c_[std::size_t(k) * 16];
     for (int q = 0; q < nf; ++q) f[q] = c[4 * q] + s * (c[4 * q + 1] + s * (c[4 * q + 2] + s * c[4 * q + 3]));
   }
-
  private:
   int n_ = 0;
   std::vector<double> c_;
@@ -236,12 +307,12 @@ void compute_moments(const Tree& tree, const double* pos, const double* mass, co
   }
 }
 
-std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
-                         const double* mass, const double* eps, const std::uint8_t* active,
-                         const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
-  if (tree.nodes.empty()) return 0;
-  if (moments.size() != tree.nodes.size())
-    throw std::invalid_argument("tree_gravity: moments do not match the tree (call compute_moments)");
+namespace {
+
+/// One walk per particle (the reference implementation; GravityParams::grouped = false).
+std::size_t walk_per_particle(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
+                              const double* mass, const double* eps, const std::uint8_t* active,
+                              const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
   const bool split = gp.r_split > 0.0;
   // Images follow gp.periodic / gp.box (normally equal to the tree's own settings).
   const bool periodic = gp.periodic;
@@ -384,6 +455,300 @@ std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& momen
     total += count;
   }
   return total;
+}
+
+
+/// Common parameter checks of both walks.
+void check_params(const GravityParams& gp) {
+  if (gp.periodic && gp.r_split > 0.0) {
+    const double Lmin = std::min({gp.box[0], gp.box[1], gp.box[2]});
+    if (!(gp.r_cut_factor * gp.r_split < 0.5 * Lmin))
+      throw std::invalid_argument("tree_gravity: periodic short-range force needs r_cut_factor * r_split "
+                                  "< half the box (nearest image only)");
+  }
+  if (!(gp.theta > 0.0)) throw std::invalid_argument("tree_gravity: theta must be > 0");
+}
+
+inline double vmin(double a, double b) { return b < a ? b : a; }
+inline double vmax(double a, double b) { return a < b ? b : a; }
+/// Minimum image of one separation component, branch-free (by value, for vector loops).
+inline double wrap(double d, bool on, double L, double half) {
+  if (!on) return d;
+  d = d > half ? d - L : d;
+  return d < -half ? d + L : d;
+}
+
+/// Interaction lists of one group: accepted nodes and the particles of opened leaves, as
+/// structure of arrays so that each group member evaluates them in vectorised loops.
+struct GroupLists {
+  std::vector<double> nm, ncx, ncy, ncz, nq0, nq1, nq2, nq3, nq4, nq5;
+  std::vector<double> px, py, pz, pm, peps;
+  std::vector<std::uint32_t> pidx;
+  std::size_t nn = 0, np = 0;
+  void clear() { nn = np = 0; }
+  void add_node(const NodeMoments& mo) {
+    if (nn == nm.size()) {
+      const std::size_t c = 2 * nn + 64;
+      for (auto* v : {&nm, &ncx, &ncy, &ncz, &nq0, &nq1, &nq2, &nq3, &nq4, &nq5}) v->resize(c);
+    }
+    nm[nn] = mo.mass; ncx[nn] = mo.com[0]; ncy[nn] = mo.com[1]; ncz[nn] = mo.com[2];
+    nq0[nn] = mo.quad[0]; nq1[nn] = mo.quad[1]; nq2[nn] = mo.quad[2];
+    nq3[nn] = mo.quad[3]; nq4[nn] = mo.quad[4]; nq5[nn] = mo.quad[5];
+    ++nn;
+  }
+  void add_leaf(const TreeNode& nd, const double* pos, const double* mass, const double* eps) {
+    if (np + nd.count > px.size()) {
+      const std::size_t c = 2 * (np + nd.count) + 256;
+      for (auto* v : {&px, &py, &pz, &pm, &peps}) v->resize(c);
+      pidx.resize(c);
+    }
+    for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j, ++np) {
+      px[np] = pos[3 * j]; py[np] = pos[3 * j + 1]; pz[np] = pos[3 * j + 2];
+      pm[np] = mass[j]; peps[np] = eps[j]; pidx[np] = j;
+    }
+  }
+};
+
+/// The interaction lists of one group evaluated for one member at (xi, yi, zi). Split, Periodic
+/// and Quad are template parameters so that each loop is branch-free and vectorises (a runtime
+/// flag makes the compiler unswitch the loop into variants it does not all vectorise).
+template <bool Split, bool Periodic, bool Quad>
+void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double eps_i,
+                std::uint32_t i, double inv_2rs, double r_cut2, const double* L, const double* halfL, double& ax_out,
+                double& ay_out, double& az_out, double& ph_out, std::size_t& npp_out) {
+  const std::size_t nn = lists.nn, np = lists.np;
+  const double *__restrict nm = lists.nm.data(), *__restrict ncx = lists.ncx.data(),
+               *__restrict ncy = lists.ncy.data(), *__restrict ncz = lists.ncz.data();
+  const double *__restrict q0 = lists.nq0.data(), *__restrict q1 = lists.nq1.data(), *__restrict q2 = lists.nq2.data(),
+               *__restrict q3 = lists.nq3.data(), *__restrict q4 = lists.nq4.data(), *__restrict q5 = lists.nq5.data();
+  const double *__restrict px = lists.px.data(), *__restrict py = lists.py.data(), *__restrict pz = lists.pz.data(),
+               *__restrict pm = lists.pm.data(), *__restrict pe = lists.peps.data();
+  const std::uint32_t* __restrict pidx = lists.pidx.data();
+  const double Lx = L[0], Ly = L[1], Lz = L[2], hx = halfL[0], hy = halfL[1], hz = halfL[2];
+  double ax = 0, ay = 0, az = 0, ph = 0;
+        // Node interactions: a = G [M g1 x + 1/2 (g2 (trI x + 2 I x) + g3 (x.I.x) x)],
+        // phi = -G [M g + 1/2 (g1 trI + g2 x.I.x)] (as in walk_per_particle).
+#pragma omp simd reduction(+ : ax, ay, az, ph)
+        for (std::size_t k = 0; k < nn; ++k) {
+          const double dx = wrap(xi - ncx[k], Periodic, Lx, hx);
+          const double dy = wrap(yi - ncy[k], Periodic, Ly, hy);
+          const double dz = wrap(zi - ncz[k], Periodic, Lz, hz);
+          const double r2 = dx * dx + dy * dy + dz * dz;
+          const double r = std::sqrt(r2), rinv = 1.0 / r, rinv2 = rinv * rinv;
+          const double rinv3 = rinv * rinv2, rinv5 = rinv3 * rinv2;
+          double f0 = 1.0, f1 = 1.0, f2 = 3.0, f3 = 15.0;
+          if constexpr (Split) split_factors_series(r * inv_2rs, f0, f1, f2, f3);
+          const double g0 = f0 * rinv, g1 = -f1 * rinv3, g2 = f2 * rinv5, g3 = -f3 * rinv5 * rinv2;
+          const double M = nm[k];
+          double fx = M * g1 * dx, fy = M * g1 * dy, fz = M * g1 * dz, p = M * g0;
+          if constexpr (Quad) {
+            const double Ix = q0[k] * dx + q1[k] * dy + q2[k] * dz;
+            const double Iy = q1[k] * dx + q3[k] * dy + q4[k] * dz;
+            const double Iz = q2[k] * dx + q4[k] * dy + q5[k] * dz;
+            const double xIx = dx * Ix + dy * Iy + dz * Iz, trI = q0[k] + q3[k] + q5[k];
+            const double c1 = 0.5 * (g2 * trI + g3 * xIx);
+            fx += c1 * dx + g2 * Ix;
+            fy += c1 * dy + g2 * Iy;
+            fz += c1 * dz + g2 * Iz;
+            p += 0.5 * (g1 * trI + g2 * xIx);
+          }
+          ax += fx; ay += fy; az += fz;
+          ph -= p;
+        }
+        // Particle-particle with spline softening h = 2.8 max(eps_i, eps_j) (pair_interaction,
+        // written branch-free: every branch is computed and the right one selected).
+        std::size_t npp = 0;
+#pragma omp simd reduction(+ : ax, ay, az, ph, npp)
+        for (std::size_t k = 0; k < np; ++k) {
+          const double ex = wrap(xi - px[k], Periodic, Lx, hx);
+          const double ey = wrap(yi - py[k], Periodic, Ly, hy);
+          const double ez = wrap(zi - pz[k], Periodic, Lz, hz);
+          const double s2 = ex * ex + ey * ey + ez * ez;
+          const bool valid = (pidx[k] != i) & (!Split | (s2 <= r_cut2));
+          const double m = pm[k];
+          const double h = kSplineSupport * vmax(eps_i, pe[k]);
+          const double r = std::sqrt(s2);
+          const double rinv = s2 > 0.0 ? 1.0 / r : 0.0;
+          const double hinv = h > 0.0 ? 1.0 / h : 0.0, hinv3 = hinv * hinv * hinv;
+          const double u = r * hinv, u2 = u * u, u3 = u2 * u;
+          const double uinv = u > 0.0 ? 1.0 / u : 0.0;
+          const double fac_in = m * hinv3 * (32.0 / 3.0 + u2 * (32.0 * u - 192.0 / 5.0));
+          const double phi_in = m * hinv * (-14.0 / 5.0 + u2 * (16.0 / 3.0 + u2 * (-48.0 / 5.0 + 32.0 / 5.0 * u)));
+          const double fac_out = m * hinv3 * (64.0 / 3.0 - 48.0 * u + 192.0 / 5.0 * u2 - 32.0 / 3.0 * u3 -
+                                              (1.0 / 15.0) * uinv * uinv * uinv);
+          const double phi_out = m * hinv * ((1.0 / 15.0) * uinv - 16.0 / 5.0 +
+                                             u2 * (32.0 / 3.0 + u * (-16.0 + u * (48.0 / 5.0 - 32.0 / 15.0 * u))));
+          const bool newton = s2 >= h * h;
+          double fac = newton ? m * rinv * rinv * rinv : (u < 0.5 ? fac_in : fac_out);
+          double phi = newton ? -m * rinv : (u < 0.5 ? phi_in : phi_out);
+          if constexpr (Split) {
+            double f0, f1, f2, f3;
+            split_factors_series(r * inv_2rs, f0, f1, f2, f3);
+            fac *= f1;
+            phi *= f0;
+          }
+          fac = valid ? fac : 0.0;
+          phi = valid ? phi : 0.0;
+          ax -= fac * ex; ay -= fac * ey; az -= fac * ez;
+          ph += phi;
+          npp += valid ? 1 : 0;
+        }
+  ax_out = ax; ay_out = ay; az_out = az; ph_out = ph; npp_out = npp;
+}
+
+void eval_dispatch(bool split, bool periodic, bool quad, const GroupLists& lists, double xi,
+                   double yi, double zi, double eps_i, std::uint32_t i, double inv_2rs, double r_cut2, const double* L,
+                   const double* halfL, double& ax, double& ay, double& az, double& ph, std::size_t& npp) {
+#define PESPH_EVAL(S, P, Q) eval_lists<S, P, Q>(lists, xi, yi, zi, eps_i, i, inv_2rs, r_cut2, L, halfL, ax, ay, az, ph, npp)
+  if (split) {
+    if (periodic) { if (quad) PESPH_EVAL(true, true, true); else PESPH_EVAL(true, true, false); }
+    else { if (quad) PESPH_EVAL(true, false, true); else PESPH_EVAL(true, false, false); }
+  } else {
+    if (periodic) { if (quad) PESPH_EVAL(false, true, true); else PESPH_EVAL(false, true, false); }
+    else { if (quad) PESPH_EVAL(false, false, true); else PESPH_EVAL(false, false, false); }
+  }
+#undef PESPH_EVAL
+}
+
+/// One walk per tree leaf ("group", Barnes 1990): every opening decision is made for the whole
+/// box of the group's active particles, conservatively (the node is accepted only if the
+/// per-particle criteria of walk_per_particle would accept it for every point of the box, with
+/// the group's smallest |a_old|), and the accepted nodes and opened leaves are then evaluated
+/// for each active member in vectorised loops. Forces are at least as accurate as the
+/// per-particle walk's (more nodes are opened); the walk costs 1/N_group as much.
+std::size_t walk_grouped(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
+                         const double* mass, const double* eps, const std::uint8_t* active,
+                         const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
+  const bool split = gp.r_split > 0.0;
+  const bool periodic = gp.periodic;
+  const double inv_2rs = split ? 0.5 / gp.r_split : 0.0;
+  const double r_cut = split ? gp.r_cut_factor * gp.r_split : 0.0;
+  const double r_cut2 = r_cut * r_cut;
+  const double theta2 = gp.theta * gp.theta;
+  const double G = gp.G, alpha = gp.err_tol;
+  const bool quad = gp.max_order >= 2;
+  const double L[3] = {gp.box[0], gp.box[1], gp.box[2]};
+  const double halfL[3] = {0.5 * L[0], 0.5 * L[1], 0.5 * L[2]};
+  const TreeNode* nodes = tree.nodes.data();
+  const NodeMoments* mom = moments.data();
+  const std::vector<std::int32_t>& groups = tree.leaves;
+  std::size_t total = 0;
+
+#pragma omp parallel reduction(+ : total)
+  {
+    GroupLists lists;
+#pragma omp for schedule(dynamic, 4)
+    for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+      const TreeNode& g = nodes[groups[gi]];
+      // Box, largest softening and smallest |a_old| of the active members.
+      double glo[3] = {1e300, 1e300, 1e300}, ghi[3] = {-1e300, -1e300, -1e300};
+      double eps_g = 0.0, aold_min = 1e300;
+      bool any = false;
+      for (std::uint32_t i = g.first; i < g.first + g.count; ++i) {
+        if (active && !active[i]) continue;
+        any = true;
+        for (int k = 0; k < 3; ++k) { glo[k] = std::min(glo[k], pos[3 * i + k]); ghi[k] = std::max(ghi[k], pos[3 * i + k]); }
+        eps_g = std::max(eps_g, eps[i]);
+        double a = 0.0;
+        if (acc_old) {
+          const double* ao = acc_old + 3 * i;
+          a = std::sqrt(ao[0] * ao[0] + ao[1] * ao[1] + ao[2] * ao[2]);
+        }
+        aold_min = std::min(aold_min, a);
+      }
+      if (!any) continue;
+      // Relative criterion (Springel 2005 eq. 18) only if every member has an old acceleration.
+      const bool relative = acc_old && aold_min > 0.0;
+      const double rel_thresh = alpha * aold_min / G;
+      double gc[3], ge[3];
+      for (int k = 0; k < 3; ++k) { gc[k] = 0.5 * (glo[k] + ghi[k]); ge[k] = 0.5 * (ghi[k] - glo[k]); }
+      // Per axis: |c - gc| under the minimum image, for a point c.
+      auto axis_sep = [&](double c, int k) {
+        double d = std::abs(c - gc[k]);
+        if (periodic && d > halfL[k]) d = L[k] - d;
+        return d;
+      };
+      lists.clear();
+      std::int32_t stack[512];
+      int top = 0;
+      stack[top++] = 0;
+      while (top > 0) {
+        const std::int32_t k = stack[--top];
+        const TreeNode& nd = nodes[k];
+        const NodeMoments& mo = mom[k];
+        if (mo.mass == 0.0) continue;
+        // Smallest distance between the group box and the node box.
+        double d2 = 0.0;
+        for (int q = 0; q < 3; ++q) {
+          const double d = axis_sep(0.5 * (nd.lo[q] + nd.hi[q]), q) - ge[q] - 0.5 * (nd.hi[q] - nd.lo[q]);
+          if (d > 0.0) d2 += d * d;
+        }
+        if (split && d2 > r_cut2) continue;  // the whole node beyond r_cut of every member
+        const double l = mo.size;
+        const double hsoft = kSplineSupport * std::max(eps_g, mo.eps_max);
+        bool open = d2 == 0.0 || d2 < hsoft * hsoft;
+        // Smallest and largest member-COM separations per axis.
+        double rmin2 = 0.0, dmax[3];
+        for (int q = 0; q < 3; ++q) {
+          const double dc = axis_sep(mo.com[q], q);
+          const double dn = dc - ge[q];
+          if (dn > 0.0) rmin2 += dn * dn;
+          dmax[q] = dc + ge[q];
+        }
+        if (!open) {
+          // GADGET's 0.6 l rule for any member: some point of the group box within 0.6 l of the
+          // node centre in every dimension.
+          const double m6 = 0.6 * l;
+          open = true;
+          for (int q = 0; q < 3; ++q) open = open && (axis_sep(0.5 * (nd.lo[q] + nd.hi[q]), q) - ge[q] < m6);
+          // Periodic: all of the node's particles at the COM's image for every member.
+          if (!open && periodic)
+            open = dmax[0] + l >= halfL[0] || dmax[1] + l >= halfL[1] || dmax[2] + l >= halfL[2];
+        }
+        if (!open) {
+          if (relative)
+            open = mo.mass * l * l > rel_thresh * rmin2 * rmin2;
+          else
+            open = l * l > theta2 * rmin2;
+        }
+        if (!open) { lists.add_node(mo); continue; }
+        if (nd.n_children > 0) {
+          for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
+          continue;
+        }
+        lists.add_leaf(nd, pos, mass, eps);
+      }
+      // Evaluate for each active member.
+      const std::size_t nn = lists.nn;
+      for (std::uint32_t i = g.first; i < g.first + g.count; ++i) {
+        if (active && !active[i]) continue;
+        const double xi = pos[3 * i], yi = pos[3 * i + 1], zi = pos[3 * i + 2], eps_i = eps[i];
+        double ax = 0, ay = 0, az = 0, ph = 0;
+        std::size_t npp = 0;
+        eval_dispatch(split, periodic, quad, lists, xi, yi, zi, eps_i, i, inv_2rs, r_cut2, L, halfL, ax, ay, az, ph, npp);
+        acc[3 * i] = G * ax;
+        acc[3 * i + 1] = G * ay;
+        acc[3 * i + 2] = G * az;
+        if (pot) pot[i] = G * ph;
+        total += nn + npp;
+      }
+    }
+  }
+  return total;
+}
+
+}  // namespace
+
+std::size_t tree_gravity(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
+                         const double* mass, const double* eps, const std::uint8_t* active,
+                         const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
+  if (tree.nodes.empty()) return 0;
+  if (moments.size() != tree.nodes.size())
+    throw std::invalid_argument("tree_gravity: moments do not match the tree (call compute_moments)");
+  check_params(gp);
+  const bool grouped = gp.grouped > 0 || (gp.grouped < 0 && !(gp.r_split > 0.0));
+  if (grouped) return walk_grouped(tree, moments, pos, mass, eps, active, acc_old, gp, acc, pot);
+  return walk_per_particle(tree, moments, pos, mass, eps, active, acc_old, gp, acc, pot);
 }
 
 }  // namespace pesph

@@ -31,6 +31,11 @@ struct GravityParams {
   bool periodic = false;     ///< minimum image (only meaningful with r_split > 0, r_cut < L/2)
   std::array<double, 3> box{1, 1, 1};  ///< periodic box (the walk uses the tree's periodic/box, set by Tree::build)
   int max_order = 2;         ///< multipole order of node interactions: 2 = quadrupole, 0 or 1 = monopole
+  /// Walk: 1 = one walk per tree leaf with conservative group opening and vectorised
+  /// interaction lists; 0 = the reference walk per particle; -1 (default) = grouped for isolated
+  /// gravity (2.4x faster, more accurate: docs/gravity.md) and per particle for the TreePM short
+  /// range, where the grouped walk's split factors (series, no table) are still slower.
+  int grouped = -1;
 };
 
 /// Multipole moments of one tree node, about its centre of mass.
