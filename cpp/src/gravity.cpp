@@ -309,7 +309,7 @@ void compute_moments(const Tree& tree, const double* pos, const double* mass, co
 
 namespace {
 
-/// One walk per particle (the reference implementation; GravityParams::grouped = false).
+/// One walk per particle (the reference implementation; GravityParams::grouped = 0, and the TreePM default).
 std::size_t walk_per_particle(const Tree& tree, const std::vector<NodeMoments>& moments, const double* pos,
                               const double* mass, const double* eps, const std::uint8_t* active,
                               const double* acc_old, const GravityParams& gp, double* acc, double* pot) {
@@ -318,14 +318,7 @@ std::size_t walk_per_particle(const Tree& tree, const std::vector<NodeMoments>& 
   const bool periodic = gp.periodic;
   const double inv_2rs = split ? 0.5 / gp.r_split : 0.0;
   const double r_cut = split ? gp.r_cut_factor * gp.r_split : 0.0;
-  const double r_cut2 = r_cut * r_cut;
-  if (periodic && split) {
-    const double Lmin = std::min({gp.box[0], gp.box[1], gp.box[2]});
-    if (!(r_cut < 0.5 * Lmin))
-      throw std::invalid_argument("tree_gravity: periodic short-range force needs r_cut_factor * r_split "
-                                  "< half the box (nearest image only)");
-  }
-  if (!(gp.theta > 0.0)) throw std::invalid_argument("tree_gravity: theta must be > 0");
+  const double r_cut2 = r_cut * r_cut;  // parameters checked by tree_gravity (check_params)
   const double theta2 = gp.theta * gp.theta;
   // Table of the split factors up to u = r_cut / (2 r_s) plus a margin for node COMs beyond r_cut.
   const SplitTable table(split ? 0.5 * gp.r_cut_factor + 1.0 : 0.0);
