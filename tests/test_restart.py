@@ -135,10 +135,13 @@ def test_sigint_sets_flag_and_stops_at_step_boundary(setup):
         return Proxy()
 
     sim._build_engine = wrapped_build
+    # The handler in place before the run (Python's default, or SIG_IGN where the test runner was
+    # started in the background by a non-interactive shell) must be restored after it.
+    before = signal.getsignal(signal.SIGINT)
     res = sim.run()
     assert res["status"] == "interrupted" and sim.engine.step_count == 3
     assert read_restart(res["restart"]).meta["step"] == 3
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) == before  # handler restored
 
 
 def test_periodic_restart_by_wall_clock(setup):
