@@ -85,6 +85,7 @@ Gravity:                      # docs/gravity.md
   max_physical_softening_dm: null   # cap on the physical dark-matter softening; null: none
   opening_angle: 0.5          # Barnes-Hut opening angle of the first force evaluation
   err_tol_force_acc: 0.005    # GADGET relative opening criterion: open a node if G M l^2/r^4 > tol |a_old|
+  tree_walk: auto             # grouped (one walk per leaf, vectorised interaction lists), per-particle, or auto (docs/gravity.md)
   pm_mesh: null               # PM mesh cells per side (periodic boxes); null: the power of two >= 2 N^(1/3) of the most numerous type
   r_split_cells: 1.25         # TreePM split scale r_s in mesh cells (Springel 2005)
   r_cut_factor: 4.5           # tree force cut at r_cut_factor * r_s

@@ -9,6 +9,7 @@ import yaml
 
 from pesph.config import (PRESETS, SECTIONS, config_from_dict, engine_param_values, load_config,
                           section_docs, to_yaml)
+from pesph import _engine
 from pesph.errors import ConfigError
 
 REFERENCE = Path(__file__).resolve().parents[1] / "examples" / "parameters_reference.yml"
@@ -46,6 +47,14 @@ def test_defaults_match_engine_api_defaults():
         (0.1, 2.0, 3.73, 2.0)
     assert v["courant"] == 0.15 and v["eta_acc"] == 0.025 and v["limiter"] is True
     assert v["limiter_bins"] == 2 and v["leaf_size"] == 32 and v["h_max"] == math.inf
+    assert v["group_size"] == 256 and v["grav_grouped"] == -1  # tree walk "auto"
+    p = _engine.EngineParams()
+    assert (p.leaf_size, p.group_size, p.grav_grouped) == (v["leaf_size"], v["group_size"], v["grav_grouped"])
+    walks = {w: engine_param_values(config_from_dict(with_(Gravity={"tree_walk": w})))["grav_grouped"]
+             for w in ("auto", "per-particle", "grouped")}
+    assert walks == {"auto": -1, "per-particle": 0, "grouped": 1}
+    with pytest.raises(ConfigError, match="tree_walk"):
+        config_from_dict(with_(Gravity={"tree_walk": "fast"}))
     assert v["dt_max"] == 1.0  # null -> time_end - time_begin
     assert math.isclose(v["gamma"], 5 / 3)
     assert cfg.Units.UnitLength_in_cm == 3.085678e21

@@ -106,7 +106,7 @@ NB_MODULE(_engine, m) {
       PARAM(limiter) PARAM(limiter_bins) PARAM(time_begin) PARAM(time_end) PARAM(periodic)
       PARAM(box_size) PARAM(leaf_size) PARAM(group_size) PARAM(density_contrast_limit) PARAM(tree_rebuild_fraction)
       PARAM(gravity) PARAM(G) PARAM(softening) PARAM(softening_max_physical) PARAM(grav_theta)
-      PARAM(grav_err_tol) PARAM(long_range) PARAM(r_split) PARAM(r_cut_factor)
+      PARAM(grav_err_tol) PARAM(grav_grouped) PARAM(long_range) PARAM(r_split) PARAM(r_cut_factor)
       PARAM(comoving) PARAM(omega_m) PARAM(omega_lambda) PARAM(omega_r) PARAM(hubble0)
       .def("validate", [](EngineParams p) { p.resolve(); }, "Check values; raises ValueError.");
 

@@ -76,6 +76,7 @@ GravityParams Engine::gravity_params() const {
   gp.r_cut_factor = prm.r_cut_factor;
   gp.periodic = prm.periodic;
   gp.box = prm.box_size;
+  gp.grouped = prm.grav_grouped;
   return gp;
 }
 

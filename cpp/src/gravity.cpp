@@ -64,7 +64,7 @@ inline void split_factors(double u, double f[4], double df[4]) {
 inline double exp_nonpositive(double x) {
   constexpr double log2e = 1.4426950408889634074, ln2_hi = 6.93147180369123816490e-01,
                    ln2_lo = 1.90821492927058770002e-10;
-  const double kd = std::floor(x * log2e + 0.5);
+  const double kd = double(std::int32_t(x * log2e - 0.5));  // round to nearest for x <= 0
   const double r = (x - kd * ln2_hi) - kd * ln2_lo;
   double p = 1.0 / 6227020800.0;  // 1/13!
   constexpr double inv_fact[13] = {1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0,
@@ -72,10 +72,8 @@ inline double exp_nonpositive(double x) {
                                    1.0 / 6.0, 0.5, 1.0, 1.0};
 #pragma GCC unroll 16
   for (int q = 0; q < 13; ++q) p = p * r + inv_fact[q];
-  const std::int64_t k = std::int64_t(kd);
-  const std::uint64_t bits = std::uint64_t(k + 1023) << 52;
-  double scale;
-  std::memcpy(&scale, &bits, sizeof(double));
+  const std::int32_t k = std::int32_t(kd);
+  const double scale = __builtin_bit_cast(double, std::uint64_t(std::uint32_t(k + 1023)) << 52);
   return p * scale;
 }
 
@@ -108,7 +106,11 @@ constexpr double kErfcxCheb[21] = {
 /// The split factors f0..f3 of split_factors() without libm calls or table look-ups, for the
 /// vectorised loops of the grouped walk: erfc(u) = exp(-u^2) erfcx(u) with the series above
 /// (u clamped to 6, where erfc < 3e-17), relative error < 1e-14 for u <= 6.
-inline void split_factors_series(double u, double& f0, double& f1, double& f2, double& f3) {
+struct SplitFactors {
+  double f0, f1, f2, f3;
+};
+/// (Returned by value: `omp simd` turns locals passed by reference into per-lane arrays.)
+inline SplitFactors split_factors_series(double u) {
   const double uc = u < 6.0 ? u : 6.0;
   const double t = (uc - 2.0) / (uc + 2.0);
   const double x = (t + 0.25) * (1.0 / 0.75), x2 = 2.0 * x;
@@ -122,10 +124,12 @@ inline void split_factors_series(double u, double& f0, double& f1, double& f2, d
   const double ex = x * b1 - b2 + kErfcxCheb[0];
   const double u2 = u * u, u3 = u2 * u;
   const double E = exp_nonpositive(-u2);
-  f0 = E * ex;
-  f1 = f0 + 2.0 * kInvSqrtPi * u * E;
-  f2 = 3.0 * f1 + 4.0 * kInvSqrtPi * u3 * E;
-  f3 = 15.0 * f1 + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E;
+  SplitFactors f;
+  f.f0 = E * ex;
+  f.f1 = f.f0 + 2.0 * kInvSqrtPi * u * E;
+  f.f2 = 3.0 * f.f1 + 4.0 * kInvSqrtPi * u3 * E;
+  f.f3 = 15.0 * f.f1 + kInvSqrtPi * (20.0 * u3 + 8.0 * u3 * u2) * E;
+  return f;
 }
 
 /// Piecewise cubic Hermite table of f0..f3 on [0, u_max] (GADGET tabulates its short-range factors
@@ -477,6 +481,7 @@ struct GroupLists {
   std::vector<double> nm, ncx, ncy, ncz, nq0, nq1, nq2, nq3, nq4, nq5;
   std::vector<double> px, py, pz, pm, peps;
   std::vector<std::uint32_t> pidx;
+  mutable std::vector<double> pf0, pf1;  ///< scratch: split factors of the particle list (one member)
   std::size_t nn = 0, np = 0;
   void clear() { nn = np = 0; }
   void add_node(const NodeMoments& mo) {
@@ -492,7 +497,7 @@ struct GroupLists {
   void add_leaf(const TreeNode& nd, const double* pos, const double* mass, const double* eps) {
     if (np + nd.count > px.size()) {
       const std::size_t c = 2 * (np + nd.count) + 256;
-      for (auto* v : {&px, &py, &pz, &pm, &peps}) v->resize(c);
+      for (auto* v : {&px, &py, &pz, &pm, &peps, &pf0, &pf1}) v->resize(c);
       pidx.resize(c);
     }
     for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j, ++np) {
@@ -506,7 +511,7 @@ struct GroupLists {
 /// and Quad are template parameters so that each loop is branch-free and vectorises (a runtime
 /// flag makes the compiler unswitch the loop into variants it does not all vectorise).
 template <bool Split, bool Periodic, bool Quad>
-void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double eps_i,
+__attribute__((noipa)) void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double eps_i,
                 std::uint32_t i, double inv_2rs, double r_cut2, const double* L, const double* halfL, double& ax_out,
                 double& ay_out, double& az_out, double& ph_out, std::size_t& npp_out) {
   const std::size_t nn = lists.nn, np = lists.np;
@@ -529,8 +534,9 @@ void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double
           const double r2 = dx * dx + dy * dy + dz * dz;
           const double r = std::sqrt(r2), rinv = 1.0 / r, rinv2 = rinv * rinv;
           const double rinv3 = rinv * rinv2, rinv5 = rinv3 * rinv2;
-          double f0 = 1.0, f1 = 1.0, f2 = 3.0, f3 = 15.0;
-          if constexpr (Split) split_factors_series(r * inv_2rs, f0, f1, f2, f3);
+          SplitFactors sf{1.0, 1.0, 3.0, 15.0};  // Newtonian: g = 1/r, g1 = -1/r^3, g2 = 3/r^5, g3 = -15/r^7
+          if constexpr (Split) sf = split_factors_series(r * inv_2rs);
+          const double f0 = sf.f0, f1 = sf.f1, f2 = sf.f2, f3 = sf.f3;
           const double g0 = f0 * rinv, g1 = -f1 * rinv3, g2 = f2 * rinv5, g3 = -f3 * rinv5 * rinv2;
           const double M = nm[k];
           double fx = M * g1 * dx, fy = M * g1 * dy, fz = M * g1 * dz, p = M * g0;
@@ -551,6 +557,21 @@ void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double
         // Particle-particle with spline softening h = 2.8 max(eps_i, eps_j) (pair_interaction,
         // written branch-free: every branch is computed and the right one selected).
         std::size_t npp = 0;
+        // Split factors of the pairs first, in their own vector loop (inside the pair loop below
+        // they stop g++ 12 from vectorising it).
+        double* __restrict sf0 = lists.pf0.data();
+        double* __restrict sf1 = lists.pf1.data();
+        if constexpr (Split) {
+#pragma omp simd
+          for (std::size_t k = 0; k < np; ++k) {
+            const double ex = wrap(xi - px[k], Periodic, Lx, hx);
+            const double ey = wrap(yi - py[k], Periodic, Ly, hy);
+            const double ez = wrap(zi - pz[k], Periodic, Lz, hz);
+            const SplitFactors sf = split_factors_series(std::sqrt(ex * ex + ey * ey + ez * ez) * inv_2rs);
+            sf0[k] = sf.f0;
+            sf1[k] = sf.f1;
+          }
+        }
 #pragma omp simd reduction(+ : ax, ay, az, ph, npp)
         for (std::size_t k = 0; k < np; ++k) {
           const double ex = wrap(xi - px[k], Periodic, Lx, hx);
@@ -575,10 +596,8 @@ void eval_lists(const GroupLists& lists, double xi, double yi, double zi, double
           double fac = newton ? m * rinv * rinv * rinv : (u < 0.5 ? fac_in : fac_out);
           double phi = newton ? -m * rinv : (u < 0.5 ? phi_in : phi_out);
           if constexpr (Split) {
-            double f0, f1, f2, f3;
-            split_factors_series(r * inv_2rs, f0, f1, f2, f3);
-            fac *= f1;
-            phi *= f0;
+            fac *= sf1[k];
+            phi *= sf0[k];
           }
           fac = valid ? fac : 0.0;
           phi = valid ? phi : 0.0;

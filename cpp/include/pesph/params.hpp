@@ -63,6 +63,7 @@ struct EngineParams {
   std::array<double, 6> softening_max_physical{inf_(), inf_(), inf_(), inf_(), inf_(), inf_()};
   double grav_theta = 0.5;       ///< Barnes-Hut opening angle of the first force evaluation
   double grav_err_tol = 0.005;   ///< GADGET relative opening criterion afterwards (docs/gravity.md)
+  int grav_grouped = -1;  ///< tree walk: 1 grouped, 0 per particle, -1 automatic (GravityParams::grouped)
   bool long_range = false;       ///< a PM long-range force is added (set_long_range_acc); periodic only
   double r_split = 0.0;          ///< TreePM split scale r_s (comoving; > 0 when long_range)
   double r_cut_factor = 4.5;     ///< tree force cut at r_cut_factor * r_split
@@ -113,6 +114,7 @@ struct EngineParams {
       need(softening[t] >= 0.0 && softening_max_physical[t] > 0.0, "softenings must be >= 0");
     need(grav_theta > 0.0 && grav_theta < 2.0, "grav_theta must be in (0, 2)");
     need(grav_err_tol > 0.0, "grav_err_tol must be > 0");
+    need(grav_grouped >= -1 && grav_grouped <= 1, "grav_grouped must be -1 (auto), 0 or 1");
     need(!long_range || (periodic && gravity && r_split > 0.0),
          "a long-range (PM) force needs gravity, a periodic box and r_split > 0");
     need(r_cut_factor > 0.0, "r_cut_factor must be > 0");

@@ -216,6 +216,9 @@ class Gravity:
                                  gt=0, lt=2)
     err_tol_force_acc: float = param(0.005, "GADGET relative opening criterion: open a node "
                                              "if G M l^2/r^4 > tol |a_old|", gt=0)
+    tree_walk: str = param("auto", "tree walk: grouped (one per leaf, vectorised interaction "
+                                   "lists), per-particle, or auto (docs/gravity.md)",
+                           choices=("auto", "grouped", "per-particle"))
     pm_mesh: int | None = param(None, "PM mesh cells per side (periodic boxes); null: the power "
                                       "of two >= 2 N^(1/3) of the most numerous type", ge=8)
     r_split_cells: float = param(1.25, "TreePM split scale r_s in mesh cells (Springel 2005)",
