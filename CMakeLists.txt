@@ -32,8 +32,8 @@ target_include_directories(_engine PRIVATE cpp/include)
 target_link_libraries(_engine PRIVATE OpenMP::OpenMP_CXX)
 # The engine is built where it runs (pip install . on the user's machine, as SWIFT and GADGET are
 # configured), so by default it is tuned to that CPU: -march=native enables AVX-512/AVX2 for the
-# vectorised neighbour selection and pair loops (cpp/include/pesph/select.hpp; 1.7-2x faster
-# than the portable baseline, docs/performance.md). PESPH_NATIVE=OFF builds the portable x86-64
+# vectorised neighbour selection and pair loops (cpp/include/pesph/select.hpp; 2.9x faster per
+# SPH step than the portable baseline on the development machine, docs/performance.md). PESPH_NATIVE=OFF builds the portable x86-64
 # baseline (scalar fallback paths), e.g. for a binary shared by different machines:
 #   pip install . -Ccmake.define.PESPH_NATIVE=OFF
 option(PESPH_NATIVE "tune the engine to the build machine's CPU (-march=native)" ON)

@@ -7,8 +7,9 @@
 // than any one member interacts with, so every particle tests several hundred candidates. With
 // AVX-512 (the default build is -march=native, CMake option PESPH_NATIVE) eight candidates are
 // tested per instruction and the survivors are left-packed with vcompresspd; elsewhere a
-// branch-free scalar loop does the same. Both paths select the same set and compute dx, r2 with
-// the same operations (exact mirror images for the i-j and j-i evaluations of a pair).
+// branch-free scalar loop does the same. Both paths apply the same tests (they may differ only in
+// the rounding of r2 where the compiler contracts the scalar sums into FMAs), and in each the i-j
+// and j-i separations of a pair are exact mirror images, so pair terms stay antisymmetric.
 #pragma once
 #include <algorithm>
 #include <array>
