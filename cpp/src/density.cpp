@@ -48,7 +48,7 @@ inline bool invert3(const double* m, double* inv) {
 /// scratch for the entries inside the current H.
 struct NeighbourList : Selection {
   mutable Selection inside;              ///< scratch: the entries inside the current H
-  mutable std::vector<double> packed;    ///< scratch: m, m A^(1/gamma), v of those (5 arrays)
+  mutable std::vector<double> packed;    ///< scratch: m, m A^(1/gamma), v (and for CD10 dw/dt, div v) of those
   mutable std::size_t stride = 0;
   std::vector<std::uint32_t> ranges;     ///< scratch: the candidate ranges within reach
 };
@@ -59,7 +59,7 @@ inline void filter_candidates(const Tree& tree, const Particles& p, const MinIma
                               double R, const CandidateList& c, NeighbourList& nl) {
   nl.reserve(c.n);
   nl.inside.reserve(c.n);
-  if (nl.stride < c.n + select_pad) { nl.stride = c.n + select_pad; nl.packed.resize(5 * nl.stride); }
+  if (nl.stride < c.n + select_pad) { nl.stride = c.n + select_pad; nl.packed.resize(9 * nl.stride); }
   nl.n = 0;
   const double* xi = &p.pos[3 * i];
   const double R2 = R * R;
@@ -128,27 +128,47 @@ inline void sum_neighbours(const Engine& e, std::size_t i, double H, const Neigh
   s.rho = rho; s.drho = drho; s.n = n; s.dn = dn; s.Y = Y; s.dY = dY;
   s.div = div; s.curl[0] = c0; s.curl[1] = c1; s.curl[2] = c2;
   if constexpr (Full && CD10) {
-    // CD10 moment matrices (CD10 eqs. 16-18): a second, scalar pass over the same entries.
+    // CD10 moment matrices (CD10 eqs. 16-18) in a second vectorised pass over the same packed
+    // entries: T = sum m W x x^T (symmetric: 6 sums), D = sum m W v x^T, E = sum m W a x^T with
+    // x = x_j - x_i, v = v_j - v_i, a = (dw/dt)_j - (dw/dt)_i, and R = sum sign(div v_j) m W / rho.
+    double* __restrict ax_ = vz_ + nl.stride;
+    double* __restrict ay_ = ax_ + nl.stride;
+    double* __restrict az_ = ay_ + nl.stride;
+    double* __restrict dv_ = az_ + nl.stride;
     const double* ac = e.dpdt_.data();  // dw/dt, hydro + gravity (engine.cpp update_dpdt)
+    pack_vec3(ac, in.j.data(), ns, ax_, ay_, az_);
+    pack_field(p.div_v_prev.data(), in.j.data(), ns, dv_);
+    const double axi = ac[3 * i], ayi = ac[3 * i + 1], azi = ac[3 * i + 2];
+    double Txx = 0, Txy = 0, Txz = 0, Tyy = 0, Tyz = 0, Tzz = 0;
+    double Dxx = 0, Dxy = 0, Dxz = 0, Dyx = 0, Dyy = 0, Dyz = 0, Dzx = 0, Dzy = 0, Dzz = 0;
+    double Exx = 0, Exy = 0, Exz = 0, Eyx = 0, Eyy = 0, Eyz = 0, Ezx = 0, Ezy = 0, Ezz = 0, R = 0;
+#pragma omp simd reduction(+ : Txx, Txy, Txz, Tyy, Tyz, Tzz, Dxx, Dxy, Dxz, Dyx, Dyy, Dyz, Dzx, Dzy, Dzz, \
+                               Exx, Exy, Exz, Eyx, Eyy, Eyz, Ezx, Ezy, Ezz, R)
     for (std::size_t k = 0; k < ns; ++k) {
-      const double r2 = in.r2[k];
-      if (!(r2 > 0.0)) continue;
-      const std::uint32_t j = in.j[k];
+      const double r2 = r2_[k];
       const double r = std::sqrt(r2), q = r * hinv;
       double w, dw;
       K::eval(q, w, dw);
-      const double mW = m_[k] * K::sigma * hinv3 * w;
-      const double xj[3] = {-in.dx[k], -in.dy[k], -in.dz[k]};  // x_j - x_i
-      const double vj[3] = {vx_[k] - vxi, vy_[k] - vyi, vz_[k] - vzi};
-      const double aj[3] = {ac[3 * j] - ac[3 * i], ac[3 * j + 1] - ac[3 * i + 1], ac[3 * j + 2] - ac[3 * i + 2]};
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) {
-          s.T[3 * a + b] += mW * xj[a] * xj[b];
-          s.D[3 * a + b] += mW * vj[a] * xj[b];
-          s.E[3 * a + b] += mW * aj[a] * xj[b];
-        }
-      s.Rsum += (p.div_v_prev[j] >= 0.0 ? mW : -mW);
+      // The self term (r = 0) has x = v = a = 0; it is left out of R as in CD10.
+      const double mW = r2 > 0.0 ? m_[k] * K::sigma * hinv3 * w : 0.0;
+      const double x = -dx_[k], y = -dy_[k], z = -dz_[k];  // x_j - x_i
+      const double vx = vx_[k] - vxi, vy = vy_[k] - vyi, vz = vz_[k] - vzi;
+      const double gx = ax_[k] - axi, gy = ay_[k] - ayi, gz = az_[k] - azi;
+      const double mx = mW * x, my = mW * y, mz = mW * z;
+      Txx += mx * x; Txy += mx * y; Txz += mx * z; Tyy += my * y; Tyz += my * z; Tzz += mz * z;
+      Dxx += vx * mx; Dxy += vx * my; Dxz += vx * mz;
+      Dyx += vy * mx; Dyy += vy * my; Dyz += vy * mz;
+      Dzx += vz * mx; Dzy += vz * my; Dzz += vz * mz;
+      Exx += gx * mx; Exy += gx * my; Exz += gx * mz;
+      Eyx += gy * mx; Eyy += gy * my; Eyz += gy * mz;
+      Ezx += gz * mx; Ezy += gz * my; Ezz += gz * mz;
+      R += dv_[k] >= 0.0 ? mW : -mW;
     }
+    const double T[9] = {Txx, Txy, Txz, Txy, Tyy, Tyz, Txz, Tyz, Tzz};
+    const double D[9] = {Dxx, Dxy, Dxz, Dyx, Dyy, Dyz, Dzx, Dzy, Dzz};
+    const double E[9] = {Exx, Exy, Exz, Eyx, Eyy, Eyz, Ezx, Ezy, Ezz};
+    for (int c = 0; c < 9; ++c) { s.T[c] = T[c]; s.D[c] = D[c]; s.E[c] = E[c]; }
+    s.Rsum = R;
   }
 }
 
