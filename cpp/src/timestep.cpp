@@ -6,47 +6,49 @@
 #include <omp.h>
 
 #include "pesph/engine.hpp"
+#include "pesph/select.hpp"
 
 namespace pesph {
 namespace {
 
-/// Call f(thread, i, j) for every pair with r_ij < max(H_i, H_j), i a "source" particle.
+/// Call f(thread, i, j, r2) for every pair with r_ij < max(H_i, H_j), j != i, i a "source" gas
+/// particle. Same machinery as the force loop: one candidate list per SPH group gathered around
+/// its sources' box, and per source the vectorised leaf-box tests and pair selection of
+/// select.hpp; f is then called for the packed pairs in candidate order.
 template <class Source, class F>
 void for_each_pair(const Engine& e, Source is_source, F&& f) {
   const Particles& p = e.p;
-  const auto& leaves = e.tree.leaves;
+  const auto& groups = e.tree.groups;
   const MinImage img = e.tree.image();
 #pragma omp parallel
   {
-    std::vector<std::uint32_t> cand;
-    std::vector<double> xs;
-    std::vector<LeafRange> ranges;
+    CandidateList cand;
+    Selection sel;
+    std::vector<std::uint32_t> near;
     const int t = omp_get_thread_num();
 #pragma omp for schedule(dynamic, 4)
-    for (std::size_t l = 0; l < leaves.size(); ++l) {
-      const TreeNode& leaf = e.tree.nodes[leaves[l]];
+    for (std::size_t l = 0; l < groups.size(); ++l) {
+      const TreeNode& group = e.tree.nodes[groups[l]];
+      std::array<double, 3> lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
       double Hmax = 0.0;
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i)
-        if (is_source(i)) Hmax = std::max(Hmax, p.h[i]);
+      for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
+        if (!p.is_gas(i) || !is_source(i)) continue;
+        Hmax = std::max(Hmax, p.h[i]);
+        for (int k = 0; k < 3; ++k) { lo[k] = std::min(lo[k], p.pos[3 * i + k]); hi[k] = std::max(hi[k], p.pos[3 * i + k]); }
+      }
       if (Hmax <= 0.0) continue;
-      e.tree.gather(leaf.lo, leaf.hi, Hmax, true, p, cand, xs, &ranges);
-      for (std::uint32_t i = leaf.first; i < leaf.first + leaf.count; ++i) {
-        if (!is_source(i)) continue;
-        const double Hi2 = p.h[i] * p.h[i];
-        for (const LeafRange& lr : ranges) {
-          const TreeNode& cl = e.tree.nodes[lr.node];
-          const double R = std::max(p.h[i], cl.h_max);
-          if (e.tree.point_dist2(&p.pos[3 * i], cl) >= R * R) continue;
-        for (std::uint32_t k = lr.begin; k < lr.end; ++k) {
-          const std::uint32_t j = cand[k];
-          if (j == i) continue;
-          double dx = p.pos[3 * i] - xs[3 * k], dy = p.pos[3 * i + 1] - xs[3 * k + 1],
-                 dz = p.pos[3 * i + 2] - xs[3 * k + 2];
-          img.apply(dx, dy, dz);
-          const double r2 = dx * dx + dy * dy + dz * dz;
-          if (r2 < Hi2 || r2 < p.h[j] * p.h[j]) f(t, i, j, r2);
+      e.tree.gather_soa(lo, hi, Hmax, true, true, p, cand);
+      sel.reserve(cand.n);
+      for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
+        if (!p.is_gas(i) || !is_source(i)) continue;
+        const double Hi = p.h[i];
+        sel.n = 0;
+        const std::size_t nr = select_ranges<true>(cand, &p.pos[3 * i], Hi, img, near);
+        for (std::size_t k = 0; k < nr; ++k) {
+          const LeafRange& lr = cand.ranges[near[k]];
+          select_range<true>(cand, lr.begin, lr.end, &p.pos[3 * i], Hi * Hi, i, img, sel);
         }
-        }
+        for (std::size_t k = 0; k < sel.n; ++k) f(t, i, sel.j[k], sel.r2[k]);
       }
     }
   }
