@@ -60,14 +60,7 @@ inline void filter_candidates(const Tree& tree, const Particles& p, const MinIma
   nl.reserve(c.n);
   nl.inside.reserve(c.n);
   if (nl.stride < c.n + select_pad) { nl.stride = c.n + select_pad; nl.packed.resize(9 * nl.stride); }
-  nl.n = 0;
-  const double* xi = &p.pos[3 * i];
-  const double R2 = R * R;
-  const std::size_t nr = select_ranges<false>(c, xi, R, img, nl.ranges);
-  for (std::size_t k = 0; k < nr; ++k) {
-    const LeafRange& lr = c.ranges[nl.ranges[k]];
-    select_range<false>(c, lr.begin, lr.end, xi, R2, 0, img, nl);
-  }
+  select_neighbours<false>(c, &p.pos[3 * i], R, 0, img, nl.ranges, nl);
 }
 
 template <class K, bool Full, bool CD10>

@@ -194,15 +194,9 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
       nb.reserve(cand.n);
       for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
         if (!p.active[i] || !p.is_gas(i)) continue;
-        const double Hi = p.h[i];
         // Pass 1: the interacting pairs (r < max(H_i, H_j), j != i), packed (select.hpp), so
         // that the unpredictable in/out test does not stall the physics pass below.
-        sel.n = 0;
-        const std::size_t nr = select_ranges<true>(cand, &p.pos[3 * i], Hi, img, near);
-        for (std::size_t k = 0; k < nr; ++k) {
-          const LeafRange& lr = cand.ranges[near[k]];
-          select_range<true>(cand, lr.begin, lr.end, &p.pos[3 * i], Hi * Hi, i, img, sel);
-        }
+        select_neighbours<true>(cand, &p.pos[3 * i], p.h[i], i, img, near, sel);
         // Pass 2: the pair terms.
         ForceSelf me;
         me.vx = p.vpred[3 * i]; me.vy = p.vpred[3 * i + 1]; me.vz = p.vpred[3 * i + 2];

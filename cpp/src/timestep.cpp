@@ -41,13 +41,7 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
       sel.reserve(cand.n);
       for (std::uint32_t i = group.first; i < group.first + group.count; ++i) {
         if (!p.is_gas(i) || !is_source(i)) continue;
-        const double Hi = p.h[i];
-        sel.n = 0;
-        const std::size_t nr = select_ranges<true>(cand, &p.pos[3 * i], Hi, img, near);
-        for (std::size_t k = 0; k < nr; ++k) {
-          const LeafRange& lr = cand.ranges[near[k]];
-          select_range<true>(cand, lr.begin, lr.end, &p.pos[3 * i], Hi * Hi, i, img, sel);
-        }
+        select_neighbours<true>(cand, &p.pos[3 * i], p.h[i], i, img, near, sel);
         for (std::size_t k = 0; k < sel.n; ++k) f(t, i, sel.j[k], sel.r2[k]);
       }
     }

@@ -190,6 +190,21 @@ inline std::size_t select_ranges(const CandidateList& c, const double* xi, doubl
   return m;
 }
 
+/// All candidates of list `c` that interact with the particle at xi (index self): the leaf
+/// boxes within reach first (select_ranges), then the candidates of those leaves (select_range).
+/// Symmetric: r < max(R, H_j) and j != self (force-type searches, R = H_i); otherwise r < R.
+/// `s` (reserved for c.n entries) is overwritten; `near` is scratch.
+template <bool Symmetric>
+inline void select_neighbours(const CandidateList& c, const double* xi, double R, std::uint32_t self,
+                              const MinImage& img, std::vector<std::uint32_t>& near, Selection& s) {
+  s.n = 0;
+  const std::size_t nr = select_ranges<Symmetric>(c, xi, R, img, near);
+  for (std::size_t k = 0; k < nr; ++k) {
+    const LeafRange& lr = c.ranges[near[k]];
+    select_range<Symmetric>(c, lr.begin, lr.end, xi, R * R, self, img, s);
+  }
+}
+
 /// The entries of `in` with r2 < H2, left-packed into `out` (reserved for in.n entries).
 inline void select_within(const Selection& in, double H2, Selection& out) {
   const std::size_t n = in.n;
