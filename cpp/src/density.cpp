@@ -55,7 +55,7 @@ struct NeighbourList : Selection {
 
 /// Keep the candidates within radius R of particle i (one distance computation per candidate;
 /// the h iteration then re-sums only this short list).
-inline void filter_candidates(const Tree& tree, const Particles& p, const MinImage& img, std::size_t i,
+inline void filter_candidates(const Particles& p, const MinImage& img, std::size_t i,
                               double R, const CandidateList& c, NeighbourList& nl) {
   nl.reserve(c.n);
   nl.inside.reserve(c.n);
@@ -199,12 +199,12 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, boo
         // The group's candidates hold every particle within Rc of its active particles' box, so
         // within Rc of i; the iteration re-sums those within 1.15 H_i.
         double R_cover = std::min(Rc, 1.15 * H);
-        filter_candidates(e.tree, p, img, i, R_cover, buf.cand, buf.nl);
+        filter_candidates(p, img, i, R_cover, buf.cand, buf.nl);
         auto regather = [&](double radius) {  // grown past the list: gather around i alone
           const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
           R_cover = radius;
           e.tree.gather_soa(pt, pt, R_cover, false, false, p, buf.cand2);
-          filter_candidates(e.tree, p, img, i, R_cover, buf.cand2, buf.nl);
+          filter_candidates(p, img, i, R_cover, buf.cand2, buf.nl);
         };
         Sums s;
         bool at_bound = false;

@@ -466,7 +466,6 @@ void check_params(const GravityParams& gp) {
   if (!(gp.theta > 0.0)) throw std::invalid_argument("tree_gravity: theta must be > 0");
 }
 
-inline double vmin(double a, double b) { return b < a ? b : a; }
 inline double vmax(double a, double b) { return a < b ? b : a; }
 /// Minimum image of one separation component, branch-free (by value, for vector loops).
 inline double wrap(double d, bool on, double L, double half) {

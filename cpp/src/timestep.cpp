@@ -289,17 +289,15 @@ std::vector<int> Engine::max_neighbour_bin_difference() {
 }
 
 std::size_t Engine::neighbour_count(std::size_t i) {
-  std::vector<std::uint32_t> cand;
-  std::vector<double> xs;
+  // Gather neighbours of i (r < H_i, i itself included), with the loops' own search and selection.
+  CandidateList cand;
+  Selection sel;
+  std::vector<std::uint32_t> near;
   const std::array<double, 3> pt{p.pos[3 * i], p.pos[3 * i + 1], p.pos[3 * i + 2]};
-  tree.gather(pt, pt, p.h[i], false, p, cand, xs);
-  std::size_t count = 0;
-  for (std::size_t k = 0; k < cand.size(); ++k) {
-    double dx = pt[0] - xs[3 * k], dy = pt[1] - xs[3 * k + 1], dz = pt[2] - xs[3 * k + 2];
-    tree.image().apply(dx, dy, dz);
-    if (dx * dx + dy * dy + dz * dz < p.h[i] * p.h[i]) ++count;
-  }
-  return count;
+  tree.gather_soa(pt, pt, p.h[i], false, false, p, cand);
+  sel.reserve(cand.n);
+  select_neighbours<false>(cand, pt.data(), p.h[i], 0, tree.image(), near, sel);
+  return sel.n;
 }
 
 }  // namespace pesph

@@ -259,44 +259,4 @@ void Tree::gather_soa(const std::array<double, 3>& lo, const std::array<double, 
   c.n = n;
 }
 
-void Tree::gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
-                  bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
-                  std::vector<double>& xs, std::vector<LeafRange>* ranges) const {
-  idx.clear();
-  xs.clear();
-  if (ranges) ranges->clear();
-  std::int32_t stack[512];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const TreeNode& nd = nodes[stack[--top]];
-    if (nd.n_gas == 0) continue;  // SPH sums see gas only
-    const double r = symmetric ? std::max(radius, nd.h_max) : radius;
-    if (box_dist2(lo, hi, nd) >= r * r) continue;
-    if (nd.n_children == 0) {
-      // Append the leaf's gas particles: grow once, then write (no per-element push_back).
-      const std::size_t begin = idx.size();
-      idx.resize(begin + nd.n_gas);
-      xs.resize(3 * (begin + nd.n_gas));
-      std::uint32_t* out = idx.data() + begin;
-      double* xo = xs.data() + 3 * begin;
-      const double* px = p.pos.data();
-      if (nd.n_gas == nd.count) {
-        for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) *out++ = j;
-        std::copy(px + 3 * std::size_t(nd.first), px + 3 * std::size_t(nd.first + nd.count), xo);
-      } else {
-        for (std::uint32_t j = nd.first; j < nd.first + nd.count; ++j) {
-          if (!p.is_gas(j)) continue;
-          *out++ = j;
-          xo[0] = px[3 * j]; xo[1] = px[3 * j + 1]; xo[2] = px[3 * j + 2];
-          xo += 3;
-        }
-      }
-      if (ranges) ranges->push_back({std::int32_t(&nd - nodes.data()), std::uint32_t(begin), std::uint32_t(idx.size())});
-    } else {
-      for (int c = nd.n_children - 1; c >= 0; --c) stack[top++] = nd.child_first + c;
-    }
-  }
-}
-
 }  // namespace pesph

@@ -135,7 +135,7 @@ inline void select_range(const CandidateList& c, std::uint32_t begin, std::uint3
 
 /// The ranges of candidate list `c` whose leaf box comes within R of point xi, where
 /// R = radius, or (Symmetric) R = max(radius, the leaf's max H): written to `out` (capacity
-/// ranges + select_pad), count returned. Same box distance as Tree::point_dist2.
+/// ranges + select_pad), count returned. Box distance: per axis max(|x - c| (minimum image) - half-width, 0).
 template <bool Symmetric>
 inline std::size_t select_ranges(const CandidateList& c, const double* xi, double radius, const MinImage& img,
                                  std::vector<std::uint32_t>& out) {

@@ -96,32 +96,14 @@ class Tree {
     return d2;
   }
 
-  /// Collect gas particles of leaves within `radius` of the box [lo, hi] (gather search), or, when
-  /// `symmetric`, within max(radius, node h_max) (force search). Callers take separations with
-  /// image().apply(), which is exact for any group size (a shift relative to the group centre is
-  /// not, once the group plus the search radius exceed half the box, e.g. in thin slabs).
-  void gather(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
-              bool symmetric, const Particles& p, std::vector<std::uint32_t>& idx,
-              std::vector<double>& xs, std::vector<LeafRange>* ranges = nullptr) const;
-
-  /// As gather(), into a CandidateList (positions as separate x, y, z arrays; supports too when
-  /// `with_h`). The vectors keep their capacity between calls.
+  /// Collect the gas particles of the leaves within `radius` of the box [lo, hi] (gather search),
+  /// or, when `symmetric`, within max(radius, node h_max) (force search), into a CandidateList
+  /// (positions as separate x, y, z arrays; supports too when `with_h`; the vectors keep their
+  /// capacity between calls). Callers take separations with the minimum image per pair
+  /// (select.hpp), which is exact for any group size (a shift relative to the group centre is not,
+  /// once the group plus the search radius exceed half the box, e.g. in thin slabs).
   void gather_soa(const std::array<double, 3>& lo, const std::array<double, 3>& hi, double radius,
                   bool symmetric, bool with_h, const Particles& p, CandidateList& c) const;
-
-  /// Squared distance from a point to a node's box (minimum image): lets a particle skip whole
-  /// candidate leaves of its group's list with one test instead of one per particle.
-  inline double point_dist2(const double* x, const TreeNode& b) const {
-    double d2 = 0.0;
-    for (int k = 0; k < 3; ++k) {
-      const double c = 0.5 * (b.lo[k] + b.hi[k]), e = 0.5 * (b.hi[k] - b.lo[k]);
-      double d = std::abs(x[k] - c);
-      if (periodic && d > 0.5 * box[k]) d = box[k] - d;
-      d -= e;
-      if (d > 0.0) d2 += d * d;
-    }
-    return d2;
-  }
 
  private:
   void build_node(const Particles& p, const std::vector<std::uint64_t>& keys, std::int32_t node,
