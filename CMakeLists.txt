@@ -58,6 +58,7 @@ nanobind_add_module(_engine NB_STATIC NOSTRIP
   cpp/src/bindings/bindings_cooling.cpp
   # analysis hot loops
   cpp/src/analysis/skid.cpp
+  cpp/src/analysis/kdtree.cpp
   cpp/src/analysis/projection.cpp
   cpp/src/bindings/bindings_parallel.cpp
 )

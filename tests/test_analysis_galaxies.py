@@ -163,3 +163,107 @@ def test_cxx_fof_partition_equals_the_pair_list_fof():
         # the same partition: a one-to-one map between the labels
         pairs = np.unique(np.stack([a, b], axis=1), axis=0)
         assert len(pairs) == len(np.unique(a)) == len(np.unique(b)), link
+
+
+def _plummer_sphere(n, b, rng):
+    """Positions of a Plummer (1911) sphere of scale b, cut at 10 b."""
+    return _plummer(n, b, rng)
+
+
+def test_tree_potential_against_direct_summation():
+    """The unbinding's Barnes-Hut potential (k-d tree, monopoles) against direct summation for a
+    Plummer sphere in a uniform background, targets inside and around it: theta = 0 is the
+    direct sum to round-off; theta = 0.5 (the default) is within 0.2 % everywhere and 0.05 %
+    rms; theta = 1 within 2 %."""
+    from pesph.analysis.galaxies import _potential, tree_potential
+
+    rng = np.random.default_rng(5)
+    box, a, eps = 1000.0, 0.5, 0.5
+    c = np.array([990.0, 500.0, 10.0])                     # across two periodic faces
+    src = np.vstack([np.mod(c + _plummer_sphere(4000, 5.0, rng), box),
+                     np.mod(c + (rng.random((2000, 3)) - 0.5) * 200, box)])
+    mass = np.r_[np.full(4000, 1e7), rng.random(2000) * 2e6]
+    tgt = np.mod(c + rng.normal(scale=20.0, size=(300, 3)), box)
+    ref = _potential(tgt, src, mass, box, a, eps)
+    assert np.allclose(tree_potential(tgt, src, mass, box, a, eps, c, theta=0.0), ref, rtol=1e-12)
+    for theta, worst, rms in ((0.5, 2e-3, 5e-4), (1.0, 2e-2, 5e-3)):
+        err = tree_potential(tgt, src, mass, box, a, eps, c, theta=theta) / ref - 1
+        assert np.max(np.abs(err)) < worst and np.sqrt(np.mean(err**2)) < rms, (theta, err)
+
+
+def _snap(box, a, dm_pos, dm_mass, star_pos, star_mass, star_vel):
+    from pesph.analysis.snapshot_data import Kind, Snapshot
+
+    dm = Kind(dm_pos, dm_mass, np.zeros_like(dm_pos), np.arange(len(dm_mass)))
+    stars = Kind(star_pos, star_mass, star_vel, np.arange(len(star_mass)))
+    return Snapshot("synthetic", a, box, 0.7, OM, OL, OB, gas=Kind.empty(), dm=dm, stars=stars)
+
+
+def test_unbinding_recomputes_the_potential_as_members_leave():
+    """A bound core (4e9 Msun), a stream crossing it at +-300 km/s (5e8 Msun, unbound) and light
+    particles on the stream's line, moving across it, bound only by the stream's mass (their
+    energy is E_core + phi_stream / 2: negative with the stream, positive without). The stream
+    leaves first (the most unbound); with its mass gone from the recomputed potential the
+    light particles are unbound and leave too, where a potential kept fixed would keep them.
+    Every removal cadence (one at a time, a tenth, all the unbound at once) ends the same."""
+    from pesph.analysis.galaxies import G_KPC_KMS, unbind
+
+    rng = np.random.default_rng(6)
+    box, a, tau = 5000.0, 1.0, 1.0
+    c = np.array([2500.0, 2500.0, 2500.0])
+    r = 1.0 / np.sqrt(rng.random(400) ** (-2 / 3) - 1)            # Plummer, b = 1 kpc, r < 3
+    r = np.where(r < 3, r, rng.random(400) * 3)
+    u = rng.normal(size=(400, 3))
+    core = c + u / np.linalg.norm(u, axis=1)[:, None] * r[:, None]
+    stream = c + np.outer(np.linspace(-3, 3, 100), [1.0, 0, 0])
+    light = c + np.c_[np.r_[np.linspace(-2.5, -0.5, 20), np.linspace(0.5, 2.5, 20)],
+                      np.full(40, 0.05), np.zeros(40)]
+    m = np.r_[np.full(400, 1e7), np.full(100, 5e6), np.full(40, 1e5)]
+
+    def phi(x, src, ms):
+        d = np.linalg.norm(x[:, None, :] - src[None, :, :], axis=2)
+        return -G_KPC_KMS * np.sum(ms / np.sqrt(d**2 + tau**2), axis=1)
+
+    phi_core, phi_stream = phi(light, core, m[:400]), phi(light, stream, m[400:500])
+    v_light = np.sqrt(-2 * (phi_core + 0.5 * phi_stream))
+    vel = np.vstack([np.zeros((400, 3)), np.outer(np.resize([300.0, -300.0], 100), [1.0, 0, 0]),
+                     np.outer(v_light * np.resize([1.0, -1.0], 40), [0, 0, 1.0])])
+    pos = np.vstack([core, stream, light])
+    snap = _snap(box, a, rng.random((1000, 3)) * box, np.full(1000, 1.0), pos, m, vel)
+    all_index = 1000 + np.arange(len(pos))
+    for fraction in (0.0, 0.1, 1.0):
+        (kept,), n_evals = unbind(snap, pos, m, vel, all_index, [np.arange(len(pos))], tau, 16,
+                                  fraction=fraction)
+        assert set(kept.tolist()) <= set(range(400)), fraction       # stream and light gone
+        assert len(kept) >= 398, (fraction, len(kept))                # the core stays
+        assert n_evals >= 2
+    # with a potential kept fixed at the first evaluation the light particles would stay bound
+    assert np.all(0.5 * v_light**2 + phi_core + phi_stream < 0)
+
+
+def test_sliding_converges_in_few_steps():
+    """SKID's stopping rule: a particle stops once it moved less than tau over `history`
+    steps of tau / 2 (it oscillates in a well of size tau). Two Plummer clumps 40 tau apart:
+    every particle stops near its clump's density maximum (within 2 tau of the centre, the
+    sampled maximum being off the centre), the friends-of-friends of the stopped positions
+    (linking length tau) are the two clumps, and each particle took at most
+    (distance / (tau / 2) + 8) steps, far below max_steps."""
+    from pesph import _engine
+    from pesph.analysis.galaxies import link_groups
+
+    rng = np.random.default_rng(7)
+    box, tau = 200.0, 1.0
+    cs = [np.array([50.0, 50, 50]), np.array([90.0, 50, 50])]
+    pos = np.mod(np.vstack([c + _plummer(500, 1.5, rng) for c in cs]), box)
+    mass = np.ones(len(pos))
+    out, steps = _engine.skid_slide(pos, mass, pos, box, tau, 64, 300, 4, 1, True)
+    for k, c in enumerate(cs):
+        d0 = np.linalg.norm(pos[500 * k:500 * (k + 1)] - c, axis=1)
+        d1 = np.linalg.norm(out[500 * k:500 * (k + 1)] - c, axis=1)
+        s = steps[500 * k:500 * (k + 1)]
+        assert np.all(d1 < 2 * tau), np.max(d1)
+        assert np.all(s <= 2 * d0 / tau + 8) and np.all(s >= 5), (s.max(), d0.max())
+    labels = link_groups(out, box, tau)
+    assert len(np.unique(labels[:500])) == len(np.unique(labels[500:])) == 1
+    assert labels[0] != labels[500]
+    assert steps.max() < 300

@@ -16,18 +16,22 @@ Steps:
 3. **Grouping**: friends-of-friends with linking length ``tau`` on the moved positions.
 4. **Unbinding**: each group's particles have the specific energy
    E_i = |v_i - v_cm|^2 / 2 + phi_i, v physical (peculiar plus the Hubble flow relative to the
-   group centre), phi_i the Plummer-softened potential (softening ``tau``, physical) of all
-   particles (dark matter, gas, stars) within the region of radius 2 r_group + 2 tau around
-   the group's centre of mass. The most unbound tenth of the particles with E > 0 is removed
-   and v_cm recomputed until none is unbound; groups left with fewer than ``min_members`` are
-   dropped.
+   members' centre of mass), phi_i the Plummer-softened potential (softening ``tau``,
+   physical) of the remaining members and of all the other matter (dark matter, gas, stars)
+   within 2 r_group + 2 tau of the group's centre of mass (SKID's "scoop", whose default
+   radius is 2 tau around the group). While some member has E > 0, the most unbound
+   ``unbind_fraction`` of those (at least one) leave the group, and the members' potential
+   and v_cm are recomputed; groups left with fewer than ``min_members`` are dropped. The
+   potentials are Barnes & Hut (1986) tree sums with monopoles (opening angle ``theta``,
+   0.5: within 0.2 % of direct summation, ``tests/test_analysis_galaxies.py``), in the
+   engine's C++ (``_engine.skid_unbind``, OpenMP over groups, the GIL released).
 
-Where this differs from SKID: the potential is computed once from all the matter of the region
-and kept fixed while particles are removed (the removed particles are still there; only v_cm
-changes between removals), by direct summation (C++, OpenMP) instead of a tree
-(O(n_group n_region)); the density support is the k-nearest
-neighbour distance bounded below by tau; dark matter does not enter the density field; the tenth most unbound are
-removed per iteration instead of one particle at a time; the moved positions are not written.
+Where this differs from SKID: the removal takes a tenth of the unbound per potential evaluation
+instead of one particle at a time (``unbind_fraction=0`` does SKID's one at a time; on the
+2x32^3 runs of docs/analysis.md both give the same members); the background matter's
+potential is computed once per group; the density support is the k-nearest neighbour distance
+bounded below by tau; dark matter does not enter the density field; there is no final
+micro-stepping; the moved positions are not written.
 
 Galaxy properties (physical units): stellar mass, the gas of the galaxy split into ISM (its
 star-forming members), cold (T < 1e5 K, not ISM) and hot (T >= 1e5 K) gas inside the sphere
@@ -55,6 +59,9 @@ from pesph.units import G_CGS, KPC, MSUN
 G_KPC_KMS = G_CGS * MSUN / KPC / 1e10
 SOLAR_OXYGEN = 0.009618      #: Anders & Grevesse (1989) O mass fraction (H19 App. E)
 N_SMOOTH = 64
+THETA = 0.5            #: opening angle of the unbinding's tree potential
+UNBIND_FRACTION = 0.1  #: share of the unbound members removed per potential evaluation
+BATCH_ENTRIES = 4_000_000  #: background entries (int64) gathered per C++ unbinding call
 
 
 def _m4(q):
@@ -139,6 +146,19 @@ def link_groups(pos, box, link):
     return np.unique(roots, return_inverse=True)[1].reshape(-1)
 
 
+def tree_potential(targets, pos, mass, box, a, eps_phys, centre, theta=THETA, threads=0):
+    """Plummer-softened potential [(km/s)^2] as :func:`_potential` from the engine's Barnes-Hut
+    tree (``_engine.tree_potential``: k-d tree, monopoles, opening angle ``theta``), in the
+    frame of minimum-image offsets from ``centre`` (comoving)."""
+    from pesph import _engine
+
+    return _engine.tree_potential(np.ascontiguousarray(targets, dtype=np.float64),
+                                  np.ascontiguousarray(pos, dtype=np.float64),
+                                  np.ascontiguousarray(mass, dtype=np.float64), float(box),
+                                  float(a), float(eps_phys), G_KPC_KMS, float(theta),
+                                  np.ascontiguousarray(centre, dtype=np.float64), int(threads))
+
+
 def _potential(targets, pos, mass, box, a, eps_phys, threads=0):
     """Plummer-softened potential [(km/s)^2] at ``targets`` of the particles (pos, mass):
     comoving positions, physical distances and softening; direct summation in the engine's C++
@@ -179,12 +199,16 @@ GALAXY_UNITS = {"Centre": "comoving kpc", "Velocity": "km/s (peculiar)", "MStars
 
 
 def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=None,
-                  n_smooth: int = N_SMOOTH, max_steps: int = 300) -> GalaxyCatalogue:
+                  n_smooth: int = N_SMOOTH, max_steps: int = 300, theta: float = THETA,
+                  unbind_fraction: float = UNBIND_FRACTION) -> GalaxyCatalogue:
     """SKID-style galaxies of ``snap`` (:class:`pesph.analysis.snapshot_data.Snapshot`).
 
     ``tau`` [comoving kpc]: linking length and softening; default 0.04 of the mean
     dark-matter spacing (the galaxy linking length of H19 §4.1). ``haloes``: a
     :class:`pesph.analysis.haloes.HaloCatalogue` for the host assignment (None: no hosts).
+    ``theta``: opening angle of the unbinding's tree potential (0: direct summation);
+    ``unbind_fraction``: the share of a group's unbound members removed before the potential
+    is recomputed (0: one at a time).
     """
     box, a = snap.box, snap.a
     gas, stars = snap.gas, snap.stars
@@ -200,7 +224,8 @@ def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=
     src = np.r_[gsel, np.arange(len(stars))]       # index in gas or stars
     attrs = {"tau_comoving_kpc": tau, "min_members": min_members, "n_smooth": n_smooth,
              "redshift": snap.z, "scale_factor": a, "solar_oxygen": SOLAR_OXYGEN,
-             "oxygen": "oxygen" in gas.extra, "sfr": "sfr" in gas.extra}
+             "oxygen": "oxygen" in gas.extra, "sfr": "sfr" in gas.extra, "theta": theta,
+             "unbind_fraction": unbind_fraction}
     if len(pos) == 0:
         return _catalogue([], snap, pos, mass, vel, is_gas, src, haloes, attrs)
     moved = move_to_maxima(pos, mass, box, tau, max_steps, n_smooth)
@@ -209,36 +234,73 @@ def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=
     order = np.argsort(labels, kind="stable")
     starts = np.r_[0, np.cumsum(counts)]
     groups = [order[starts[g]:starts[g + 1]] for g in np.flatnonzero(counts >= min_members)]
+    bound, n_evals = unbind(snap, pos, mass, vel, np.r_[gsel, len(gas) + len(snap.dm) + np.arange(len(stars))],
+                            groups, tau, min_members, theta, unbind_fraction)
+    attrs["potential_evaluations"] = n_evals
+    attrs["n_groups_before_unbinding"] = len(groups)
+    return _catalogue(bound, snap, pos, mass, vel, is_gas, src, haloes, attrs)
+
+
+def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=THETA,
+           fraction=UNBIND_FRACTION, threads=0):
+    """Step 4 of the module docstring: the bound members of each group (index arrays into
+    ``pos``, comoving kpc; ``vel`` peculiar km/s; ``all_index``: each galaxy particle's row in
+    ``snap.all_matter()``). The background of a group is all matter within 2 r_group + 2 tau
+    of its centre of mass that is not a member; the engine's C++ (``_engine.skid_unbind``,
+    OpenMP over groups) computes the tree potentials and removes the unbound. Groups are sent
+    in batches of at most ``BATCH_ENTRIES`` background indices, which bounds the memory.
+    Returns (bound member arrays of the groups keeping >= min_members, potential evaluations).
+    """
+    from pesph import _engine
+
+    if not groups:
+        return [], 0
+    box, a = snap.box, snap.a
     all_pos, all_mass, _ = snap.all_matter()
     wrapped = np.mod(all_pos, box)
     wrapped[wrapped >= box] = 0.0
     tree = cKDTree(wrapped, boxsize=box)
-    H = snap.hubble() / 1e3                      # km/s per physical kpc
-    bound = []
+    wrapped = np.ascontiguousarray(wrapped, dtype=np.float64)
+    all_mass = np.ascontiguousarray(all_mass, dtype=np.float64)
+    gpos = np.ascontiguousarray(pos, dtype=np.float64)
+    gvel = np.ascontiguousarray(vel, dtype=np.float64)
+    gmass = np.ascontiguousarray(mass, dtype=np.float64)
+    hubble = snap.hubble() / 1e3                 # km/s per physical kpc
+    bound, n_evals = [], 0
+
+    def run(batch, regions):
+        nonlocal n_evals
+        member = np.concatenate(batch).astype(np.int64)
+        moff = np.r_[0, np.cumsum([len(g) for g in batch])].astype(np.int64)
+        bg = np.concatenate(regions).astype(np.int64)
+        boff = np.r_[0, np.cumsum([len(r) for r in regions])].astype(np.int64)
+        keep, evals = _engine.skid_unbind(gpos, gvel, gmass, member, moff, wrapped, all_mass, bg, boff,
+                                          float(box), float(a), float(hubble), float(tau * a),
+                                          G_KPC_KMS, float(theta), float(fraction), int(min_members),
+                                          int(threads))
+        n_evals += int(evals.sum())
+        keep = keep.astype(bool)
+        for g, grp in enumerate(batch):
+            k = keep[moff[g]:moff[g + 1]]
+            if k.sum() >= min_members:
+                bound.append(grp[k])
+
+    batch, regions, entries = [], [], 0
     for grp in groups:
         c = _centre(pos[grp], mass[grp], box)
         r_grp = np.max(np.linalg.norm(periodic_offset(pos[grp], c, box), axis=1))
-        region = np.asarray(tree.query_ball_point(np.mod(c, box), 2 * r_grp + 2 * tau), dtype=np.int64)
-        phi = _potential(pos[grp], all_pos[region], all_mass[region], box, a, tau * a)
-        phi += G_KPC_KMS * mass[grp] / (tau * a)          # remove each particle's self-term
-        keep = np.ones(len(grp), bool)
-        while keep.sum() >= min_members:
-            g = grp[keep]
-            cg = _centre(pos[g], mass[g], box)
-            dxp = periodic_offset(pos[g], cg, box) * a
-            v = vel[g] + H * dxp
-            vcm = np.average(v, axis=0, weights=mass[g])
-            E = 0.5 * np.sum((v - vcm) ** 2, axis=1) + phi[keep]
-            pos_e = np.flatnonzero(E > 0)
-            if not len(pos_e):
-                break
-            n_drop = max(1, len(pos_e) // 10)
-            worst = pos_e[np.argsort(-E[pos_e], kind="stable")[:n_drop]]
-            keep[np.flatnonzero(keep)[worst]] = False
-        if keep.sum() >= min_members:
-            bound.append(grp[keep])
-    attrs["n_groups_before_unbinding"] = len(groups)
-    return _catalogue(bound, snap, pos, mass, vel, is_gas, src, haloes, attrs)
+        region = np.asarray(tree.query_ball_point(np.mod(c, box), min(2 * r_grp + 2 * tau, 0.49 * box)),
+                            dtype=np.int64)
+        region = np.setdiff1d(region, all_index[grp], assume_unique=True)
+        batch.append(grp)
+        regions.append(region)
+        entries += len(region)
+        if entries >= BATCH_ENTRIES:
+            run(batch, regions)
+            batch, regions, entries = [], [], 0
+    if batch:
+        run(batch, regions)
+    return bound, n_evals
 
 
 def _centre(x, m, box):
