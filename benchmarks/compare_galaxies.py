@@ -87,12 +87,14 @@ def main() -> None:
     ap.add_argument("--fraction", type=float, default=0.1)
     args = ap.parse_args()
     snap = load_snapshot(args.snapshot)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t = time.perf_counter()
     cat = find_galaxies(snap, theta=args.theta, unbind_fraction=args.fraction)
     dt = time.perf_counter() - t
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"{args.snapshot}: {len(cat)} galaxies ({cat.attrs.get('n_groups_before_unbinding')} groups) "
-          f"in {dt:.2f} s, peak RSS {rss:.0f} MiB, theta {args.theta}, fraction {args.fraction}, "
+    n = len(snap.gas) + len(snap.dm) + len(snap.stars)
+    print(f"{args.snapshot}: {n} particles, {len(cat)} galaxies ({cat.attrs.get('n_groups_before_unbinding')} groups) "
+          f"in {dt:.2f} s, peak RSS {rss0:.0f} MiB after reading, {rss:.0f} MiB after the finder, theta {args.theta}, fraction {args.fraction}, "
           f"{cat.attrs.get('potential_evaluations')} potential evaluations")
     if args.save:
         save(args.save, snap, cat)

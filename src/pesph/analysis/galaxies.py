@@ -97,7 +97,8 @@ def density_gradient(tree, pos_src, mass_src, x, box, n_smooth=N_SMOOTH, h_min=0
 
 def move_to_maxima(pos, mass, box, tau, max_steps=300, n_smooth=N_SMOOTH, history=4, threads=0):
     """Positions slid along the gradient of the initial density field (step 2 of the module
-    docstring), by the engine's C++ loop (``_engine.skid_slide``, OpenMP over particles)."""
+    docstring), by the engine's C++ loop (``_engine.skid_slide``: k-d tree neighbour searches,
+    OpenMP over particles)."""
     from pesph import _engine
 
     src = np.ascontiguousarray(np.mod(pos, box), dtype=np.float64)
