@@ -237,6 +237,9 @@ def test_unbinding_recomputes_the_potential_as_members_leave():
         assert set(kept.tolist()) <= set(range(400)), fraction       # stream and light gone
         assert len(kept) >= 398, (fraction, len(kept))                # the core stays
         assert n_evals >= 2
+        (two,), _ = unbind(snap, pos, m, vel, all_index, [np.arange(len(pos))], tau, 16,
+                           fraction=fraction, threads=2)
+        assert np.array_equal(two, kept)                             # any thread count
     # with a potential kept fixed at the first evaluation the light particles would stay bound
     assert np.all(0.5 * v_light**2 + phi_core + phi_stream < 0)
 
@@ -267,3 +270,18 @@ def test_sliding_converges_in_few_steps():
     assert len(np.unique(labels[:500])) == len(np.unique(labels[500:])) == 1
     assert labels[0] != labels[500]
     assert steps.max() < 300
+
+
+def test_unbinding_in_batches_equals_one_call(system, monkeypatch):
+    """The groups go to the C++ in batches bounded by their background size: one group per
+    batch gives the same galaxies, members and masses as one call."""
+    import pesph.analysis.galaxies as galaxies
+
+    snap, haloes, gals, spec = system
+    monkeypatch.setattr(galaxies, "BATCH_ENTRIES", 1)
+    again = galaxies.find_galaxies(snap, tau=2.0 / A, haloes=haloes)
+    assert len(again) == len(gals)
+    for k in ("MStars", "MGas", "NMembers"):
+        assert np.array_equal(again[k], gals[k]), k
+    for a, b in zip(again.members, gals.members):
+        assert np.array_equal(a["stars"], b["stars"]) and np.array_equal(a["gas"], b["gas"])

@@ -252,11 +252,22 @@ void tree_potential(const double* targets, std::size_t m, const double* src, con
 
 namespace {
 
-// One group's unbinding (skid_unbind). Positions in the physical frame of the first member.
+// One group's unbinding (skid_unbind). Positions in the physical frame of the members' centre
+// of mass (minimum-image offsets from the first member, averaged), so that a background within
+// half a box of that centre keeps its true offsets.
 long long unbind_one(const double* gpos, const double* gvel, const double* gmass, const long long* mem,
                      std::size_t n, const double* bpos, const double* bmass, const long long* bg,
                      std::size_t nb, const UnbindParams& prm, unsigned char* keep) {
-  const double* ref = gpos + 3 * mem[0];
+  double ref[3] = {0.0, 0.0, 0.0}, msum = 0.0;
+  {
+    const double* first = gpos + 3 * mem[0];
+    for (std::size_t i = 0; i < n; ++i) {
+      const long long j = mem[i];
+      for (int d = 0; d < 3; ++d) ref[d] += gmass[j] * wrap(gpos[3 * j + d] - first[d], prm.box);
+      msum += gmass[j];
+    }
+    for (int d = 0; d < 3; ++d) ref[d] = first[d] + (msum > 0.0 ? ref[d] / msum : 0.0);
+  }
   const double eps2 = prm.eps * prm.eps;
   std::vector<double> X(3 * n), V(3 * n), M(n), phi_bg(n, 0.0), Y(3 * nb), MB(nb);
   for (std::size_t i = 0; i < n; ++i) {

@@ -290,6 +290,7 @@ def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=T
     for grp in groups:
         c = _centre(pos[grp], mass[grp], box)
         r_grp = np.max(np.linalg.norm(periodic_offset(pos[grp], c, box), axis=1))
+        # at most just under half a box: the C++ works in minimum-image offsets from c
         region = np.asarray(tree.query_ball_point(np.mod(c, box), min(2 * r_grp + 2 * tau, 0.49 * box)),
                             dtype=np.int64)
         region = np.setdiff1d(region, all_index[grp], assume_unique=True)
