@@ -285,3 +285,25 @@ def test_unbinding_in_batches_equals_one_call(system, monkeypatch):
         assert np.array_equal(again[k], gals[k]), k
     for a, b in zip(again.members, gals.members):
         assert np.array_equal(a["stars"], b["stars"]) and np.array_equal(a["gas"], b["gas"])
+
+
+def test_support_cap_keeps_distant_particles_where_they_are():
+    """With fewer sources than n_smooth near it, a particle's support reaches the next clump
+    however far (SKID's k-nearest support) and it slides there; with h_max the support is capped
+    and a particle with no source within h_max stays put, while the clump (its particles within
+    4 tau of the centre) still converges."""
+    from pesph.analysis.galaxies import move_to_maxima
+
+    rng = np.random.default_rng(8)
+    box, tau = 200.0, 1.0
+    c = np.array([50.0, 50, 50])
+    clump = c + _plummer(300, 1.5, rng)
+    lone = c + np.array([[30.0, 0, 0], [0, -25.0, 0]])      # 25-30 tau away
+    pos = np.mod(np.vstack([clump, lone]), box)
+    free = move_to_maxima(pos, np.ones(len(pos)), box, tau)
+    capped = move_to_maxima(pos, np.ones(len(pos)), box, tau, h_max=8 * tau)
+    assert np.all(np.linalg.norm(free[-2:] - c, axis=1) < 2 * tau)         # slid to the clump
+    assert np.array_equal(capped[-2:], pos[-2:])                              # stayed
+    near = np.linalg.norm(clump - c, axis=1) < 4 * tau          # the clump, not its outliers
+    assert near.sum() > 240
+    assert np.all(np.linalg.norm(capped[:300][near] - c, axis=1) < 2 * tau)

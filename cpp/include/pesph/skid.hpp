@@ -11,10 +11,11 @@ namespace pesph {
 /// tau over the last `history` steps or `max_steps` were made. Periodic box of edge `box`.
 /// `x` is overwritten with the final positions (wrapped into [0, box)). threads <= 0: OpenMP
 /// default. Deterministic for any thread count (every point is independent). `steps` (M values,
-/// or nullptr): the number of steps each point made.
+/// or nullptr): the number of steps each point made. h_max > 0 caps the support at
+/// max(h_max, tau): a point with no source within it stops where it is.
 void skid_slide(const double* src, const double* mass, std::size_t n, double* x, std::size_t m,
                 double box, double tau, int n_smooth, int max_steps, int history, int threads,
-                int* steps = nullptr);
+                int* steps = nullptr, double h_max = 0.0);
 
 }  // namespace pesph
 

@@ -127,7 +127,7 @@ void gradient(const double* src, const double* mass, double box, const double* x
 
 void skid_slide(const double* src, const double* mass, std::size_t n, double* x, std::size_t m,
                 double box, double tau, int n_smooth, int max_steps, int history, int threads,
-                int* steps) {
+                int* steps, double h_max) {
   if (n == 0 || m == 0) return;
   KdTree tree;
   tree.build(src, mass, n, box, 8);
@@ -146,9 +146,10 @@ void skid_slide(const double* src, const double* mass, std::size_t n, double* x,
       int step = 1;
       for (; step <= max_steps; ++step) {
         const double dk = std::sqrt(tree.nearest(p, k, ngb));
-        const double H = std::max(dk, tau);
+        double H = std::max(dk, tau);
+        if (h_max > 0.0) H = std::min(H, std::max(h_max, tau));
         double gr[3];
-        gradient(src, mass, box, p, H, dk >= tau ? &ngb : nullptr, tree, gr);
+        gradient(src, mass, box, p, H, H == dk ? &ngb : nullptr, tree, gr);
         const double norm = std::sqrt(gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]);
         if (!(norm > 0.0)) break;
         for (int d = 0; d < 3; ++d) {

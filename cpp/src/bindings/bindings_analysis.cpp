@@ -19,7 +19,7 @@ namespace {
 using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 
 nb::object skid_slide_py(CArr src, CArr mass, CArr x, double box, double tau, int n_smooth,
-                         int max_steps, int history, int threads, bool return_steps) {
+                         int max_steps, int history, int threads, bool return_steps, double h_max) {
   if (src.ndim() != 2 || src.shape(1) != 3) throw std::invalid_argument("skid_slide: src must be (N, 3)");
   if (x.ndim() != 2 || x.shape(1) != 3) throw std::invalid_argument("skid_slide: x must be (M, 3)");
   if (mass.ndim() != 1 || mass.shape(0) != src.shape(0))
@@ -34,7 +34,7 @@ nb::object skid_slide_py(CArr src, CArr mass, CArr x, double box, double tau, in
   {
     nb::gil_scoped_release release;
     pesph::skid_slide(src.data(), mass.data(), src.shape(0), out, m, box, tau, n_smooth,
-                      max_steps, history, threads, steps);
+                      max_steps, history, threads, steps, h_max);
   }
   nb::object pos = nb::cast(nb::ndarray<nb::numpy, double>(out, 2, shape, owner));
   if (!return_steps) return pos;
@@ -164,11 +164,12 @@ double project_particles_py(Arr1 px, Arr1 py, Arr1 hpix, Arr1 t1, Arr1 t2, Arr1 
 void bind_analysis(nb::module_& m) {
   m.def("skid_slide", &skid_slide_py, "src"_a, "mass"_a, "x"_a, "box"_a, "tau"_a,
         "n_smooth"_a = 64, "max_steps"_a = 300, "history"_a = 4, "threads"_a = 0,
-        "return_steps"_a = false,
+        "return_steps"_a = false, "h_max"_a = 0.0,
         "SKID-style sliding of the points x (M, 3) along the gradient of the M4-kernel density "
         "of the sources (support max(n_smooth-th neighbour distance, tau)) in steps of tau/2 "
         "until they move less than tau over `history` steps (pesph.analysis.galaxies). Periodic "
-        "box; returns the final positions (and, with return_steps, the steps each made).");
+        "box; returns the final positions (and, with return_steps, the steps each made). "
+        "h_max > 0 caps the support at max(h_max, tau).");
   m.def("tree_potential", &tree_potential_py, "targets"_a, "src"_a, "mass"_a, "box"_a, "a"_a,
         "eps"_a, "G"_a, "theta"_a, "centre"_a, "threads"_a = 0,
         "Barnes-Hut monopole tree potential -G sum_j m_j / sqrt(a^2 r_ij^2 + eps^2) at the "

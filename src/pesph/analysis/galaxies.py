@@ -31,7 +31,10 @@ instead of one particle at a time (``unbind_fraction=0`` does SKID's one at a ti
 2x32^3 runs of docs/analysis.md both give the same members); the background matter's
 potential is computed once per group; the density support is the k-nearest neighbour distance
 bounded below by tau; dark matter does not enter the density field; there is no final
-micro-stepping; the moved positions are not written.
+micro-stepping; the moved positions are not written. ``h_max`` (not SKID, off by default) caps
+the slide's kernel support, so that in coarse boxes, where galaxies have fewer than
+``n_smooth`` members, particles do not slide megaparsecs to the nearest big galaxy
+(docs/analysis.md, "Known problem").
 
 Galaxy properties (physical units): stellar mass, the gas of the galaxy split into ISM (its
 star-forming members), cold (T < 1e5 K, not ISM) and hot (T >= 1e5 K) gas inside the sphere
@@ -95,16 +98,19 @@ def density_gradient(tree, pos_src, mass_src, x, box, n_smooth=N_SMOOTH, h_min=0
                      for c in range(3)], axis=1)
 
 
-def move_to_maxima(pos, mass, box, tau, max_steps=300, n_smooth=N_SMOOTH, history=4, threads=0):
+def move_to_maxima(pos, mass, box, tau, max_steps=300, n_smooth=N_SMOOTH, history=4, threads=0,
+                   h_max=0.0):
     """Positions slid along the gradient of the initial density field (step 2 of the module
     docstring), by the engine's C++ loop (``_engine.skid_slide``: k-d tree neighbour searches,
-    OpenMP over particles)."""
+    OpenMP over particles). ``h_max`` > 0 caps the kernel support at max(h_max, tau)
+    (comoving): a particle with no galaxy particle within it stays where it is."""
     from pesph import _engine
 
     src = np.ascontiguousarray(np.mod(pos, box), dtype=np.float64)
     src[src >= box] = 0.0
     return _engine.skid_slide(src, np.ascontiguousarray(mass, dtype=np.float64), src, float(box),
-                              float(tau), int(n_smooth), int(max_steps), int(history), int(threads))
+                              float(tau), int(n_smooth), int(max_steps), int(history), int(threads),
+                              False, float(h_max))
 
 
 def move_to_maxima_numpy(pos, mass, box, tau, max_steps=300, n_smooth=N_SMOOTH, history=4):
@@ -201,7 +207,7 @@ GALAXY_UNITS = {"Centre": "comoving kpc", "Velocity": "km/s (peculiar)", "MStars
 
 def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=None,
                   n_smooth: int = N_SMOOTH, max_steps: int = 300, theta: float = THETA,
-                  unbind_fraction: float = UNBIND_FRACTION) -> GalaxyCatalogue:
+                  unbind_fraction: float = UNBIND_FRACTION, h_max: float | None = None) -> GalaxyCatalogue:
     """SKID-style galaxies of ``snap`` (:class:`pesph.analysis.snapshot_data.Snapshot`).
 
     ``tau`` [comoving kpc]: linking length and softening; default 0.04 of the mean
@@ -209,7 +215,9 @@ def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=
     :class:`pesph.analysis.haloes.HaloCatalogue` for the host assignment (None: no hosts).
     ``theta``: opening angle of the unbinding's tree potential (0: direct summation);
     ``unbind_fraction``: the share of a group's unbound members removed before the potential
-    is recomputed (0: one at a time).
+    is recomputed (0: one at a time). ``h_max`` [comoving kpc]: cap of the slide's kernel
+    support (None: the n_smooth-th neighbour distance however far, as SKID; see
+    docs/analysis.md on what that does in coarse boxes).
     """
     box, a = snap.box, snap.a
     gas, stars = snap.gas, snap.stars
@@ -226,10 +234,10 @@ def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=
     attrs = {"tau_comoving_kpc": tau, "min_members": min_members, "n_smooth": n_smooth,
              "redshift": snap.z, "scale_factor": a, "solar_oxygen": SOLAR_OXYGEN,
              "oxygen": "oxygen" in gas.extra, "sfr": "sfr" in gas.extra, "theta": theta,
-             "unbind_fraction": unbind_fraction}
+             "unbind_fraction": unbind_fraction, "h_max_comoving_kpc": h_max or 0.0}
     if len(pos) == 0:
         return _catalogue([], snap, pos, mass, vel, is_gas, src, haloes, attrs)
-    moved = move_to_maxima(pos, mass, box, tau, max_steps, n_smooth)
+    moved = move_to_maxima(pos, mass, box, tau, max_steps, n_smooth, h_max=h_max or 0.0)
     labels = link_groups(moved, box, tau)
     counts = np.bincount(labels)
     order = np.argsort(labels, kind="stable")
