@@ -1,7 +1,20 @@
 """Cost of the on-the-fly friends-of-friends (cpp/src/subgrid/fof.cpp) against one gravity
 evaluation of the same particles.
 
-A periodic unit box of N = 2 n^3 particles (half gas, half dark matter), clustered like a late-time
+Two set-ups:
+
+``--snapshot SNAP --config YAML`` (the real one): the run of YAML (e.g. the ``used_parameters.yml``
+of a cosmological run with ezw winds) started from its snapshot SNAP as initial conditions, inside
+its first step. FoF: the winds module's own call (its linking length, on the engine's tree of the
+step), ``--repeat`` times, best of them. Gravity: one evaluation for every particle as the step
+does it for its active ones (``_engine.tree_gravity`` on the engine's positions, with its
+softenings at this epoch, TreePM split, relative opening criterion from the engine's last
+accelerations, leaf size and per-particle walk; node multipoles + walk, its own tree build
+reported apart since the FoF walks the engine's tree) plus the run's PM solve
+(``PMSolver.accelerations``: CIC assignment, FFTs, gradient, interpolation), best of
+``--repeat``.
+
+The synthetic one (without ``--snapshot``): a periodic unit box of N = 2 n^3 particles (half gas, half dark matter), clustered like a late-time
 cosmological box: a fraction `--clustered` of them in 300 Gaussian clumps whose sizes follow a
 power law (3e-4 - 3e-3 box), the rest uniform. FoF: linking length 0.04 of the mean dark-matter
 separation (Huang et al. 2019 §4.1), called inside a step hook of an engine (its tree holds every
@@ -13,6 +26,8 @@ particle active (tree build + moments + walk, the binding's timers; the PM is no
 Usage:
     PYTHONPATH=src .venv/bin/python benchmarks/bench_fof.py [--n 32] [--threads 1 2]
         [--json benchmarks/results/fof_<host>.json]
+    PYTHONPATH=src .venv/bin/python benchmarks/bench_fof.py --snapshot SNAP --config YAML
+        [--threads 1 2] [--repeat 3] [--json benchmarks/results/fof_snapshot_<host>.json]
 """
 
 from __future__ import annotations
@@ -90,6 +105,89 @@ def run(n_side: int, threads: int, clustered: float, repeat: int) -> dict:
     return out
 
 
+def run_snapshot(snapshot: str, config: str, threads: int, repeat: int) -> dict:
+    """The run of ``config`` from ``snapshot``, FoF against gravity in its first step (module
+    docstring)."""
+    import tempfile
+
+    import yaml
+
+    from pesph.cosmology.pm_coupling import LongRangeGravity
+    from pesph.driver import Simulation
+    from pesph.subgrid.winds import WindsModule
+
+    out: dict = {}
+    find = WindsModule.find_galaxies
+
+    def measured_find(self, engine):
+        fof = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            root, _ = engine.friends_of_friends(self.linking_length)
+            fof.append(time.perf_counter() - t0)
+        counts = np.bincount(root)
+        # one gravity evaluation of every particle as the engine's step does it for its active
+        # ones: its softenings at this epoch, its TreePM split and opening criterion (relative,
+        # from the accelerations of the last evaluation), its leaf size and walk
+        g = engine.params.gravity
+        typ = np.minimum(np.asarray(engine.type), 5)
+        eps = np.minimum(np.asarray(g.softening)[typ],
+                         np.asarray(g.softening_max_physical)[typ] / engine.scale_factor)
+        pos, mass = np.asarray(engine.pos).copy(), np.asarray(engine.mass).copy()
+        a_old = np.asarray(engine.grav_acc) + np.asarray(engine.pm_acc)
+        pm = next(m for m in sim.modules if isinstance(m, LongRangeGravity))
+        walk, pm_s = [], []
+        for _ in range(repeat):
+            r = _engine.tree_gravity(pos, mass, eps, G=g.G, theta=g.opening_angle,
+                                     err_tol=g.err_tol_force_acc, r_split=g.r_split,
+                                     r_cut_factor=g.r_cut_factor, periodic=True,
+                                     box=list(engine.params.initial_conditions.box_size),
+                                     leaf_size=engine.params.tree.leaf_size, acc_old=a_old,
+                                     grouped=False)
+            walk.append({"tree_build_s": r["t_tree"], "moments_s": r["t_moments"],
+                         "walk_s": r["t_walk"], "interactions": int(r["interactions"])})
+            t0 = time.perf_counter()
+            pm.solver.accelerations(pos, mass)
+            pm_s.append(time.perf_counter() - t0)
+        best = min(walk, key=lambda w: w["moments_s"] + w["walk_s"])
+        # the same forces as the engine's (which took its a_old from a Barnes-Hut pass)
+        acc_e = np.asarray(engine.grav_acc)
+        rel = np.linalg.norm(r["acc"] - acc_e, axis=1) / np.linalg.norm(acc_e, axis=1)
+        out["acc_vs_engine_rel_diff"] = {"median": float(np.median(rel)),
+                                         "p99": float(np.quantile(rel, 0.99))}
+        out.update(linking_length=self.linking_length, n_groups=int(np.count_nonzero(counts)),
+                   n_groups_20=int(np.count_nonzero(counts >= 20)), largest=int(counts.max()),
+                   fof_s=min(fof), fof_all_s=fof, **best, pm_s=min(pm_s), pm_all_s=pm_s,
+                   walks=walk, scale_factor=float(engine.scale_factor), n=int(engine.n),
+                   n_mesh=int(pm.solver.n))
+        find(self, engine)
+
+    cfg = yaml.safe_load(open(config))
+    cfg.pop("Run", None)          # the resolved values are all there
+    cfg["InitialConditions"].update(file=os.path.abspath(snapshot))
+    cfg["TimeIntegration"]["time_begin"] = 0.0   # the snapshot's scale factor
+    cfg["Restarts"] = {"enabled": False}
+    cfg["Snapshots"] = {"redshifts": [0.0]}
+    WindsModule.find_galaxies = measured_find
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "params.yml")
+            with open(path, "w") as f:
+                yaml.safe_dump(cfg, f)
+            sim = Simulation(path, os.path.join(tmp, "out"), threads=threads,
+                             progress_stream=open(os.devnull, "w"))
+            sim.run(max_steps=1)
+    finally:
+        WindsModule.find_galaxies = find
+    # gravity: the multipoles and the walk (the tree build is shared with the FoF, which walks
+    # the engine's tree) plus the PM
+    out.update(snapshot=os.path.abspath(snapshot), threads=threads,
+               gravity_tree_s=out["moments_s"] + out["walk_s"])
+    out["gravity_s"] = out["gravity_tree_s"] + out["pm_s"]
+    out["fof_over_gravity"] = out["fof_s"] / out["gravity_s"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, nargs="+", default=[32])
@@ -97,9 +195,23 @@ def main() -> None:
     ap.add_argument("--clustered", type=float, default=0.6)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--snapshot", default=None, help="a snapshot of a cosmological run")
+    ap.add_argument("--config", default=None, help="that run's parameters (used_parameters.yml)")
     args = ap.parse_args()
     rows = []
-    for n_side in args.n:
+    if args.snapshot:
+        if not args.config:
+            ap.error("--snapshot needs --config")
+        for t in args.threads:
+            r = run_snapshot(args.snapshot, args.config, t, args.repeat)
+            rows.append(r)
+            print(f"N = {r['n']:>8d} threads {t}: FoF {r['fof_s'] * 1e3:8.1f} ms, gravity "
+                  f"{r['gravity_s'] * 1e3:8.1f} ms (tree moments + walk {r['gravity_tree_s'] * 1e3:.1f}, "
+                  f"PM {r['pm_s'] * 1e3:.1f}; tree build {r['tree_build_s'] * 1e3:.1f}), ratio "
+                  f"{r['fof_over_gravity']:.3f}; {r['n_groups_20']} groups >= 20, largest "
+                  f"{r['largest']}; |a - a_engine| / |a_engine| median "
+                  f"{r['acc_vs_engine_rel_diff']['median']:.1e}", flush=True)
+    for n_side in ([] if args.snapshot else args.n):
         for t in args.threads:
             r = run(n_side, t, args.clustered, args.repeat)
             rows.append(r)
@@ -107,8 +219,10 @@ def main() -> None:
                   f"{r['gravity_tree_s'] * 1e3:8.1f} ms, ratio {r['fof_over_gravity']:.3f}; "
                   f"{r['n_groups_20']} groups >= 20, largest {r['largest']}", flush=True)
     if args.json:
-        meta = {"host": platform.node(), "cpu_count": os.cpu_count(),
-                "load_average": os.getloadavg(), "rows": rows}
+        from bench_pm import commit, machine
+
+        meta = {"host": platform.node(), "cpu_count": os.cpu_count(), "machine": machine(),
+                "commit": commit(), "load_average": os.getloadavg(), "rows": rows}
         with open(args.json, "w") as f:
             json.dump(meta, f, indent=1)
 

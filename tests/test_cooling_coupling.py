@@ -261,3 +261,39 @@ def test_hook_cools_gas_and_leaves_collisionless_particles_alone():
     t = np.array(e.type)
     assert np.all(np.array(e.u)[t == 1] == 0.0)
     assert np.array(e.u)[t == 0].mean() < u0  # the gas cooled
+
+
+def test_ic_metallicity_of_the_gas_of_a_file_with_dark_matter(tmp_path):
+    """A cosmological snapshot used as ICs holds dark matter (and stars) besides the gas whose
+    PartType0/Metallicity it carries: the per-particle Z are the gas's, matched by gas ID
+    (cooling without enrichment and the enrichment module both read them)."""
+    import h5py
+
+    from frontend_helpers import params_file
+
+    rng = np.random.default_rng(3)
+    n, box = 216, 1000.0   # 1e10 Msun in 1 Mpc^3: far below the star-formation threshold
+    pos = lattice(6, box)
+    write_ic(tmp_path / "ic.hdf5", pos, np.zeros_like(pos), 1.0 / n, 1e-3, box_size=box)
+    Z = rng.uniform(0.0, 0.03, n)
+    with h5py.File(tmp_path / "ic.hdf5", "a") as f:
+        f["PartType0/Metallicity"] = Z
+        dm = f.create_group("PartType1")
+        dm["Coordinates"] = (pos + 0.5 * box / 6) % box
+        dm["Velocities"] = np.zeros_like(pos)
+        dm["Masses"] = np.full(n, 5.0 / n)
+        dm["ParticleIDs"] = np.arange(n + 1, 2 * n + 1, dtype=np.uint64)
+        counts = f["Header"].attrs["NumPart_ThisFile"].copy()
+        counts[1] = n
+        f["Header"].attrs["NumPart_ThisFile"] = counts
+        f["Header"].attrs["NumPart_Total"] = counts
+    for extra in ({}, {"StarFormation": {"enabled": True}, "Enrichment": {"enabled": True}}):
+        cfg = params_file(tmp_path, "ic.hdf5", name="p.yml", Gravity={"enabled": True,
+                          "softening_gas": 10.0, "softening_dm": 10.0},
+                          Cooling={"enabled": True, "uvb": "none", "metals": "cie"}, **extra)
+        out = tmp_path / ("enr" if extra else "cool")
+        sim = Simulation(cfg, out, progress_stream=io.StringIO())
+        sim.run(max_steps=1)
+        gas = np.asarray(sim.engine.type) == 0
+        ids = np.asarray(sim.engine.ids)[gas]
+        np.testing.assert_array_equal(np.asarray(sim.engine.field("Metallicity"))[gas], Z[ids - 1])

@@ -93,6 +93,22 @@ def read_ic_metallicity(path, n: int) -> np.ndarray | None:
     return data
 
 
+
+def ic_metallicity(setup) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``(Z, ids)`` of the gas of a new run's initial conditions (``PartType0/Metallicity``, see
+    :func:`read_ic_metallicity`), or ``(None, None)`` without that dataset or on a restart.
+    ``setup`` is the run's :class:`pesph.subgrid.RunSetup`: its ``extras["ids"]`` are the IDs of
+    every particle as read, gas first in file order, so the gas IDs are the first
+    ``type_counts[0]`` (a snapshot of a cosmological run as ICs also holds dark matter and stars,
+    whose IDs the gas's Metallicity does not cover)."""
+    if setup.restart_state is not None or setup.ic_file is None:
+        return None, None
+    n_gas = int(setup.type_counts[0]) if sum(setup.type_counts) else len(setup.extras["ids"])
+    Z = read_ic_metallicity(setup.ic_file, n_gas)
+    if Z is None:
+        return None, None
+    return Z, np.asarray(setup.extras["ids"])[:n_gas]
+
 #: Per-particle state of the uniform-time hook, as engine-owned module fields (gas only)
 _MID_A, _RATE_C, _RATE_D, _MID_T, _E_MID = ("CoolingMidStepEntropy", "CoolingEntropyRate",
                                            "CoolingHydroEntropyRate", "CoolingMidStepTime",
@@ -600,14 +616,13 @@ def _cooling_module(config, setup: RunSetup) -> CoolingHook | None:
     if enrichment is not None and enrichment.enabled:
         pass  # the enrichment module owns the per-particle metallicities (also from the ICs)
     elif setup.restart_state is None and setup.ic_file is not None:
-        Z = read_ic_metallicity(setup.ic_file, len(setup.extras["ids"]))
+        Z, ids = ic_metallicity(setup)
         if Z is not None:
             import logging
 
             logging.getLogger("pesph").info(
                 "cooling: per-particle metallicities from %s:%s (replacing Cooling.metallicity)",
                 setup.ic_file, IC_METALLICITY)
-            ids = setup.extras["ids"]
     elif setup.restart_state is not None and setup.restart_state.get("per_particle_Z", False):
         # The values live in the engine's Metallicity field (restored with the engine state).
         Z, ids = np.zeros(1), np.zeros(1, dtype=np.uint64)

@@ -328,13 +328,9 @@ def _enrichment_module(config, setup: RunSetup) -> EnrichmentModule | None:
         from pesph.cooling import CoolingModel
 
         X_H = float(CoolingModel(cooling.to_model_config()).X_H)
-    Z, ids = None, None
-    if setup.restart_state is None and setup.ic_file is not None:
-        from pesph.cooling.coupling import read_ic_metallicity
+    from pesph.cooling.coupling import ic_metallicity
 
-        Z = read_ic_metallicity(setup.ic_file, len(setup.extras["ids"]))
-        if Z is not None:
-            ids = setup.extras["ids"]
+    Z, ids = ic_metallicity(setup)
     units = config.Units
     cosmo = config.sections.get("Cosmology")
     comoving = cosmo is not None and cosmo.enabled
