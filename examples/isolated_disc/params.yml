@@ -9,6 +9,10 @@
 #   pesph run examples/isolated_disc/params.yml --output runs/isolated_disc --threads 2
 # Kennicutt-Schmidt relation of a snapshot:
 #   python -m pesph.analysis.kennicutt runs/isolated_disc/snapshot_0005.hdf5
+# With galactic winds (docs/winds.md §5): add
+#   Winds: {model: ezw, linking_length: 1.0}
+# (or vzw): the on-the-fly FoF runs on the disc's own particles with a 1 kpc linking length, since
+# the halo is a potential without particles; tools/validation/disc_winds.py runs and measures it.
 
 InitialConditions:
   file: disc_ics.hdf5

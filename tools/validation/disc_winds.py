@@ -18,11 +18,11 @@ cosmological run.
 Usage::
 
     python tools/validation/disc_winds.py run MODEL [--n-gas 10000] [--t-end-myr 100]
-        [--runs DIR] [--threads N]
-    python tools/validation/disc_winds.py report [MODEL ...] [--runs DIR]
+        [--runs DIR] [--threads N] [--seed S --name NAME]
+    python tools/validation/disc_winds.py report [NAME ...] [--runs DIR]
         [--out docs/figures/disc_winds.png]
 
-``run`` writes ``DIR/MODEL`` (ICs, parameters, the runner's outputs, ``run.json`` with the wall
+``run`` writes ``DIR/NAME`` (NAME = MODEL by default; ICs, parameters, the runner's outputs, ``run.json`` with the wall
 time); ``report`` measures every run (``DIR/MODEL/metrics.json``, printed as a table) and draws the
 SFR, the launched mass against eta times the stellar mass formed, and the gas mass above 1 and
 5 kpc against time.
@@ -49,12 +49,13 @@ LINK_KPC = 1.0
 Z_PLANES = (1.0, 5.0)
 
 
-def run(model: str, n_gas: int, t_end_myr: float, runs: Path, threads: int) -> dict:
+def run(model: str, n_gas: int, t_end_myr: float, runs: Path, threads: int, seed: int | None = None,
+        name: str | None = None) -> dict:
     from pesph.driver import Simulation
     from pesph.ics.disc import make_isolated_disc
     from pesph.io import write_ic
 
-    d = runs / model
+    d = runs / (name or model)
     d.mkdir(parents=True, exist_ok=True)
     ic = make_isolated_disc(n_gas, seed=3)
     write_ic(d / "disc_ics.hdf5", ic["pos"], ic["vel"], ic["mass"], ic["u"], ids=ic["ids"],
@@ -66,13 +67,15 @@ def run(model: str, n_gas: int, t_end_myr: float, runs: Path, threads: int) -> d
     params["Statistics"] = {"every_n_steps": 1}
     if model != "none":
         params["Winds"] = {"model": model, "linking_length": LINK_KPC}
+        if seed is not None:
+            params["Winds"]["seed"] = seed
     (d / "params.yml").write_text(yaml.safe_dump(params, sort_keys=False))
     t0 = time.perf_counter()
     sim = Simulation(d / "params.yml", d / "out", progress_stream=io.StringIO(), threads=threads)
     status = sim.run()["status"]
     wall = time.perf_counter() - t0
     sf = next(m for m in sim.modules if m.name == "star_formation")
-    out = {"model": model, "n_gas": n_gas, "t_end_myr": t_end_myr, "threads": threads,
+    out = {"model": model, "name": name or model, "winds_seed": seed, "n_gas": n_gas, "t_end_myr": t_end_myr, "threads": threads,
            "status": status, "wall_s": wall, "steps": int(sim.engine.step_count),
            "stellar_mass_formed": sf.mass_formed, "stellar_mass_formed_var": sf.var_expected,
            "load_average": os.getloadavg()}
@@ -128,40 +131,52 @@ def measure(d: Path) -> dict:
                "m_gas": float(m.sum()), "m_stars": float(stars["Masses"].sum()) if stars else 0.0,
                "rel_mass_change": float(mall.sum()) / m0 - 1.0, "rel_lz_change": lz / lz0 - 1.0,
                "momentum_change": float(np.linalg.norm(p - p0))}
+        wind = gas["WindFlag"] > 0 if "WindFlag" in gas else np.zeros(len(m), bool)
         for zp in Z_PLANES:
             above = np.abs(z) > zp
             row[f"m_above_{zp:g}kpc"] = float(m[above].sum())
+            row[f"m_wind_above_{zp:g}kpc"] = float(m[above & wind].sum())
             # outflow rate through the two planes |z| = zp: the mass flux of a slab of
-            # half-width dz around them, sum m v_z sign(z) / (2 dz), code mass / code time
+            # half-width dz around them, sum m v_z sign(z) / (2 dz), code mass / code time;
+            # of all gas and of the gas that was ever launched
             dz = 0.25 * zp
             slab = np.abs(np.abs(z) - zp) < dz
-            flux = np.sum(m[slab] * vz[slab] * np.sign(z[slab])) / (2 * dz)
-            row[f"outflow_{zp:g}kpc_msun_yr"] = float(flux * 1e10 * MYR_IN_CODE / 1e6)
+            for key, sel in (("", slab), ("wind_", slab & wind)):
+                flux = np.sum(m[sel] * vz[sel] * np.sign(z[sel])) / (2 * dz)
+                row[f"{key}outflow_{zp:g}kpc_msun_yr"] = float(flux * 1e10 * MYR_IN_CODE / 1e6)
         if "WindFlag" in gas:
-            wind = gas["WindFlag"] > 0
             row["m_ever_wind"] = float(m[wind].sum())
             row["n_decoupled"] = int(np.count_nonzero(gas["DelayTime"] > 0))
-            row["m_wind_above_1kpc"] = float(m[wind & (np.abs(z) > 1.0)].sum())
             sfg = gas["StarFormationRate"] > 0
             if sfg.any():
                 row["m_gal_median"] = float(np.median(gas["GalaxyMass"][sfg]))
         series.append(row)
     out = {**info, "series": series}
     if "mass_launched" in info:
-        mg = np.array([r["m_gal_median"] for r in series if "m_gal_median" in r])
-        sigma = velocity_dispersion(np.array([mg.min(), mg.max()]) * 1e10, 1.0)
-        eta = mass_loading(sigma, info["model"])
-        launched, formed = info["mass_launched"], info["stellar_mass_formed"]
-        err = np.sqrt(info["wind_mass_var"] + eta.max() ** 2 * info["stellar_mass_formed_var"])
-        out.update(sigma_kms=[float(sigma[0]), float(sigma[1])], eta=[float(eta[1]), float(eta[0])],
+        # eta(t) from the median FoF mass of the star-forming gas at each snapshot (H19 eqs. 26
+        # and the ezw / vzw eta), interpolated in time: the disc loses gas to the winds, its
+        # galaxy mass drops and eta grows, so the launched mass is compared with the integral
+        # of eta(t) dM_*(t) over the stellar mass formed (statistics.csv, every step)
+        snap = [r for r in series if "m_gal_median" in r]
+        t_s = np.array([r["t_myr"] for r in snap])
+        eta_s = mass_loading(velocity_dispersion(np.array([r["m_gal_median"] for r in snap])
+                                                 * 1e10, 1.0), info["model"])
+        t = np.array([float(r["time"]) for r in rows]) / MYR_IN_CODE
+        formed = np.array([float(r["stellar_mass_formed"]) for r in rows])
+        d_formed = np.diff(formed, prepend=0.0)
+        eta_t = np.interp(t, t_s, eta_s)
+        eta_sf = float(np.sum(eta_t * d_formed))
+        launched = info["mass_launched"]
+        # the binomial scatter of the launches and of the star formation (eta at its largest)
+        err = np.sqrt(info["wind_mass_var"] + np.max(eta_s) ** 2 * info["stellar_mass_formed_var"])
+        out.update(eta=[float(eta_s.min()), float(eta_s.max())], eta_sf=eta_sf,
                    launched_over_expected=launched / info["wind_mass_expected"],
                    launched_expected_sigma=float(np.sqrt(info["wind_mass_var"])),
-                   launched_over_eta_sf=[launched / (eta[0] * formed), launched / (eta[1] * formed)],
-                   eta_sf_sigma=float(err),
+                   launched_over_eta_sf=launched / eta_sf, eta_sf_sigma=float(err),
                    recoupled_by_density=info["n_recoupled"] - info["n_recoupled_time"])
-        out["wind_launched_cumulative"] = [[float(r["time"]) / MYR_IN_CODE,
-                                            float(r["wind_mass_launched"]),
-                                            float(r["stellar_mass_formed"])] for r in rows[::10]]
+        out["wind_launched_cumulative"] = [[float(t[k]), float(rows[k]["wind_mass_launched"]),
+                                            float(np.sum(eta_t[:k + 1] * d_formed[:k + 1]))]
+                                           for k in range(0, len(rows), 10)]
     (d / "metrics.json").write_text(json.dumps(out, indent=1))
     return out
 
@@ -174,18 +189,20 @@ def report(models, runs: Path, out: Path | None) -> None:
         if "mass_launched" in r:
             print(f"  launched {r['mass_launched']:.4f} (x1e10 Msun) = {r['launched_over_expected']:.3f} "
                   f"x expected (+-{r['launched_expected_sigma'] / r['wind_mass_expected']:.3f}); "
-                  f"eta {r['eta'][0]:.1f}-{r['eta'][1]:.1f} x SF {r['stellar_mass_formed']:.4f}: "
-                  f"ratio {r['launched_over_eta_sf'][1]:.3f}-{r['launched_over_eta_sf'][0]:.3f} "
-                  f"(+-{r['eta_sf_sigma'] / r['mass_launched']:.3f}); recoupled "
+                  f"eta {r['eta'][0]:.1f}-{r['eta'][1]:.1f}, integral of eta dM_* {r['eta_sf']:.4f} "
+                  f"(stellar mass formed {r['stellar_mass_formed']:.4f}): ratio "
+                  f"{r['launched_over_eta_sf']:.3f} (+-{r['eta_sf_sigma'] / r['eta_sf']:.3f}); recoupled "
                   f"{r['n_recoupled']:.0f} of {r['n_launched']:.0f} launches "
                   f"({r['n_recoupled_time']:.0f} on time, {r['recoupled_by_density']:.0f} on density)")
-        print("  t [Myr]  SFR [Msun/yr]  M(|z|>1)  M(|z|>5)  outflow(1 kpc)  outflow(5 kpc) [Msun/yr]"
-              "  dM/M     dLz/Lz")
+        print("  masses in 1e10 Msun (all gas / gas ever launched), outflow rates in Msun/yr")
+        print("  t [Myr]  SFR [Msun/yr]  M(|z|>1 kpc)     M(|z|>5 kpc)     outflow(1 kpc)  "
+              "outflow(5 kpc)  dM/M      dLz/Lz")
         for s in r["series"]:
-            print(f"  {s['t_myr']:7.1f}  {s['sfr_msun_yr']:12.2f}  {s['m_above_1kpc']:8.4f}  "
-                  f"{s['m_above_5kpc']:8.4f}  {s['outflow_1kpc_msun_yr']:14.1f}  "
-                  f"{s['outflow_5kpc_msun_yr']:14.1f}  {s['rel_mass_change']:8.1e}  "
-                  f"{s['rel_lz_change']:8.1e}")
+            print(f"  {s['t_myr']:7.1f}  {s['sfr_msun_yr']:12.2f}  {s['m_above_1kpc']:.4f}/"
+                  f"{s['m_wind_above_1kpc']:.4f}  {s['m_above_5kpc']:.4f}/{s['m_wind_above_5kpc']:.4f}"
+                  f"  {s['outflow_1kpc_msun_yr']:6.1f}/{s['wind_outflow_1kpc_msun_yr']:6.1f}  "
+                  f"{s['outflow_5kpc_msun_yr']:5.1f}/{s['wind_outflow_5kpc_msun_yr']:5.1f}  "
+                  f"{s['rel_mass_change']:8.1e}  {s['rel_lz_change']:8.1e}")
     if out is None or not results:
         return
     import matplotlib
@@ -194,17 +211,20 @@ def report(models, runs: Path, out: Path | None) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
-    for m, r in results.items():
-        t = [s["t_myr"] for s in r["series"]]
-        ax[0].plot(t, [s["sfr_msun_yr"] for s in r["series"]], "o-", label=m)
-        ax[2].plot(t, [s["m_above_1kpc"] * 1e10 for s in r["series"]], "o-", label=f"{m}, |z| > 1 kpc")
-        ax[2].plot(t, [s["m_above_5kpc"] * 1e10 for s in r["series"]], "s--", label=f"{m}, |z| > 5 kpc")
+    for k, (m, r) in enumerate(results.items()):
+        col = f"C{k}"
+        ser = r["series"][1:]   # (the SFR of the initial snapshot is not computed yet)
+        t = [s["t_myr"] for s in ser]
+        ax[0].plot(t, [s["sfr_msun_yr"] for s in ser], "o-", color=col, label=m)
+        ax[2].plot(t, [s["m_above_1kpc"] * 1e10 for s in ser], "o-", color=col,
+                   label=f"{m}, |z| > 1 kpc")
+        ax[2].plot(t, [s["m_above_5kpc"] * 1e10 if s["m_above_5kpc"] > 0 else np.nan
+                       for s in ser], "s--", color=col, label=f"{m}, |z| > 5 kpc")
         if "wind_launched_cumulative" in r:
             c = np.array(r["wind_launched_cumulative"])
-            eta = np.mean(r["eta"])
-            line, = ax[1].plot(c[:, 0], c[:, 1] * 1e10, "-", label=f"{m}: launched")
-            ax[1].plot(c[:, 0], eta * c[:, 2] * 1e10, ":", color=line.get_color(),
-                       label=f"{m}: eta x stellar mass ({eta:.1f})")
+            ax[1].plot(c[:, 0], c[:, 1] * 1e10, "-", color=col, label=f"{m}: launched")
+            ax[1].plot(c[:, 0], c[:, 2] * 1e10, ":", color=col,
+                       label=f"{m}: integral of eta dM_* (eta {r['eta'][0]:.0f}-{r['eta'][1]:.0f})")
     ax[0].set(xlabel="t [Myr]", ylabel="SFR [Msun/yr]")
     ax[1].set(xlabel="t [Myr]", ylabel="mass [Msun]")
     ax[2].set(xlabel="t [Myr]", ylabel="gas mass above the plane [Msun]", yscale="log")
@@ -225,13 +245,16 @@ def main(argv=None) -> int:
     r.add_argument("--t-end-myr", type=float, default=100.0)
     r.add_argument("--runs", type=Path, default=Path("runs/disc_winds"))
     r.add_argument("--threads", type=int, default=1)
+    r.add_argument("--seed", type=int, default=None, help="Winds.seed (default: the section's)")
+    r.add_argument("--name", default=None, help="run directory name under --runs (default MODEL)")
     f = sub.add_parser("report")
-    f.add_argument("models", nargs="*", default=["none", "ezw", "vzw"])
+    f.add_argument("models", nargs="*", default=["none", "ezw", "vzw"],
+                   help="run names (directories under --runs)")
     f.add_argument("--runs", type=Path, default=Path("runs/disc_winds"))
     f.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     if args.cmd == "run":
-        run(args.model, args.n_gas, args.t_end_myr, args.runs, args.threads)
+        run(args.model, args.n_gas, args.t_end_myr, args.runs, args.threads, args.seed, args.name)
     else:
         report(args.models, args.runs, args.out)
     return 0
