@@ -172,9 +172,10 @@ def test_disc_winds_launch_eta_times_the_stellar_mass_formed(wind_disc_run):
     launched = diag["mass_launched"]
     assert diag["n_launched"] > 200 and sf.n_spawned + sf.n_converted > 50
     assert abs(launched - w.mass_expected) < 4 * np.sqrt(w.var_expected)
-    # the galaxy mass of the star-forming gas, first and last snapshot: the FoF links the disc
+    # the galaxy mass of the star-forming gas in the snapshots (the initial one has no SFR yet):
+    # the FoF links the disc
     m_gal = []
-    for path in sorted((d / "out").glob("snapshot_*.hdf5"))[::2]:
+    for path in sorted((d / "out").glob("snapshot_*.hdf5")):
         g = _snap(path, "PartType0", ("GalaxyMass", "StarFormationRate"))
         m_gal.append(g["GalaxyMass"][g["StarFormationRate"] > 0])
     m_gal = np.concatenate(m_gal)
