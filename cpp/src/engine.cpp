@@ -18,6 +18,8 @@ Engine::Engine(const EngineParams& params) : prm(params) {
   p.has_gravity = prm.gravity.enabled;
   p.has_long_range = prm.gravity.long_range;
   p.has_cd10 = prm.viscosity.scheme_e == Viscosity::cd10;
+  p.has_Y = prm.hydro.formulation_e == Formulation::pressure_entropy;
+  p.has_pressure = prm.conduction.enabled;
   for (const char* k : {"tree", "density", "force", "gravity", "kick_drift", "timestep"}) diag.timers[k] = 0.0;
   frame = Frame(prm.cosmology, prm.time_integration, prm.hydro.gamma);
 }
@@ -191,7 +193,7 @@ void Engine::finish_setup() {
     for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k];
     p.alpha[i] = prm.viscosity.scheme_e == Viscosity::constant ? prm.viscosity.alpha : prm.viscosity.alpha_min;
     p.balsara[i] = 1.0;
-    p.dt_limit[i] = std::numeric_limits<double>::infinity();
+    p.bin_limit[i] = timebin_t(max_bin);
     p.active[i] = 1;
     p.entropy[i] = p.entropy_pred[i] = p.type[i] == 0 ? 1.0 : 0.0;  // placeholder until densities are known
   }
@@ -253,14 +255,26 @@ void Engine::update_thermo(std::size_t i) {
     rho_th = y;
   }
   p.xvol[i] = x;
-  p.inv_x[i] = 1.0 / x;
-  p.q_over_x[i] = p.gradh_q[i] / x;
-  p.h_inv[i] = 1.0 / p.h[i];
-  p.pressure[i] = P;
+  if (p.has_pressure) p.pressure[i] = P;
   p.P_over_y2[i] = P / (y * y);
-  p.rho_thermo[i] = rho_th;
   p.u[i] = P / ((g - 1.0) * rho_th);
   p.csound[i] = std::sqrt(g * P / rho_th);
+}
+
+double Engine::rho_thermo_of(std::size_t i) const {
+  // update_thermo's rho_thermo without storing it: rho (DESPH), Y/S (PESPH) with S = x/m from the
+  // stored x = m S (equal to update_thermo's Y/S to round-off).
+  if (prm.hydro.formulation_e == Formulation::pressure_entropy) return p.Y[i] / (p.xvol[i] / p.mass[i]);
+  return p.rho[i];
+}
+
+double Engine::pressure_of(std::size_t i) const {
+  // update_thermo's P: Y^gamma exactly (PESPH); DESPH (gamma-1) rho u (to round-off, from the
+  // stored u: A may have been kicked since).
+  if (!p.pressure.empty()) return p.pressure[i];
+  if (!p.is_gas(i)) return 0.0;
+  if (prm.hydro.formulation_e == Formulation::pressure_entropy) return std::pow(p.Y[i], prm.hydro.gamma);
+  return (prm.hydro.gamma - 1.0) * p.rho[i] * p.u[i];
 }
 
 void Engine::initialise() {
@@ -270,10 +284,12 @@ void Engine::initialise() {
   // node holding >= 2 n_ngb particles above each leaf (leaves alone can be flat slabs of a lattice).
   guess_smoothing_lengths(0, 0.0);
   tree.update_h_max(p);
-  // u_target: the comoving u_c = u a^(3(gamma-1)) (particles.hpp).
-  std::vector<double> u_target(p.u.begin(), p.u.end());
+  // u_target: the comoving u_c = u a^(3(gamma-1)) (particles.hpp), in place: p.u holds the
+  // initial conditions' u until update_thermo below (the density passes do not read it).
+  std::vector<double>& u_target = p.u;
   for (double& v : u_target) v /= frame.hfac;
   const double g = prm.hydro.gamma;
+  xvol_free_ = true;  // update_thermo recomputes every gas particle's x below
   {
     Timer t(diag.timers, "density");
     density(true);
@@ -297,6 +313,7 @@ void Engine::initialise() {
       density(true);
     }
   }
+  xvol_free_ = false;
   for (std::size_t i = 0; i < p.n; ++i) {
     p.entropy[i] = p.entropy_pred[i];
     if (!p.is_gas(i)) continue;
@@ -384,7 +401,7 @@ void Engine::drift_to(integertime_t ti_new) {
                             (prm.cosmology.enabled ? 3.0 * (frame.tau_of(tn) - frame.tau_of(td)) : 0.0));
     const double fac = std::clamp(1.0 + dlnrho, 0.5, 2.0);
     p.rho[i] = p.rho_base[i] * fac;
-    p.Y[i] = p.Y_base[i] * fac;
+    if (p.has_Y) p.Y[i] = p.Y_base[i] * fac;
     p.h[i] = std::min(p.h_base[i] / std::cbrt(fac), prm.kernel.h_max);
     update_thermo(i);
   }
@@ -536,7 +553,7 @@ void Engine::limit_timestep(const std::vector<std::uint32_t>& idx, const std::ve
   check_hook_call("limit_timestep", idx, dt);
   for (std::size_t k = 0; k < idx.size(); ++k) {
     if (!(dt[k] > 0.0)) throw std::invalid_argument("limit_timestep: time-step limits must be > 0");
-    p.dt_limit[idx[k]] = std::min(p.dt_limit[idx[k]], dt[k]);
+    p.bin_limit[idx[k]] = std::min(p.bin_limit[idx[k]], bin_of_dt(dt[k]));
   }
 }
 
@@ -594,7 +611,9 @@ void Engine::compute_density_all() {
   rebuild_tree();
   {
     Timer t(diag.timers, "density");
+    xvol_free_ = true;  // every gas particle's x is recomputed below
     density(true);
+    xvol_free_ = false;
   }
   for (std::size_t i = 0; i < p.n; ++i)
     if (p.is_gas(i)) update_thermo(i);

@@ -211,6 +211,11 @@ class Engine {
   void compute_density_all();
   std::vector<int> max_neighbour_bin_difference();
   std::size_t neighbour_count(std::size_t i);
+  /// The density converting A <-> u (rho in DESPH, Y/S in PESPH) and the pressure of gas particle
+  /// i, as update_thermo computed them (recomputed: neither is stored, the pressure only for
+  /// conduction runs, whose force loop reads it at the neighbours).
+  double rho_thermo_of(std::size_t i) const;
+  double pressure_of(std::size_t i) const;
 
  private:
   // phases (density.cpp, force.cpp, timestep.cpp, engine.cpp)
@@ -225,6 +230,11 @@ class Engine {
   void force();
   void assign_timesteps(bool pm_synced);  ///< closing kick, new bins, opening kick (active)
   timebin_t criteria_bin(std::size_t i) const;
+ public:
+  /// The bin of a time-step dt (physical time) at the current epoch: dt_max, dt_min and the
+  /// timeline's resolution applied; monotone in dt. A NaN limit is no limit (max_bin).
+  timebin_t bin_of_dt(double dt) const;
+ private:
   void enforce_initial_hierarchy();
   void assign_opening_kicks();
   std::size_t limiter_wakeup();
@@ -257,7 +267,8 @@ class Engine {
   void make_collisionless(std::size_t i);
   void check_hook_call(const char* what, const std::vector<std::uint32_t>& idx,
                        const std::vector<double>& values) const;
-  std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for the density loop
+  std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for one density pass, when xvol is stale (density.cpp)
+  bool xvol_free_ = false;  ///< set-up: the density pass may overwrite xvol (density.cpp)
   std::vector<double> dpdt_;  ///< dw/dt of each particle, N x 3; empty when it is p.acc
 };
 

@@ -67,13 +67,15 @@ struct Particles {
   std::vector<double> entropy;       ///< kicked A (start of step + dA/dt dt/2)
   std::vector<double> entropy_pred;  ///< A predicted to ti_current
   std::vector<double> dAdt;
-  std::vector<double> dE_dA;         ///< dE_thermal/dA_i at the last force evaluation (force.cpp)
+  /// dE_thermal/dA_i at the last force evaluation (force.cpp); a diagnostic that nothing in the
+  /// engine reads back, stored in single precision
+  std::vector<float> dE_dA;
   // --- density-loop results (predicted linearly between evaluations for inactive particles) ---
   std::vector<double> h;             ///< kernel support radius H
   std::vector<double> rho;           ///< kernel mass density sum_j m_j W_ij(H_i)
-  std::vector<double> Y;             ///< PESPH sum_j m_j A_j^(1/gamma) W_ij(H_i)
+  std::vector<double> Y;             ///< PESPH sum_j m_j A_j^(1/gamma) W_ij(H_i) (empty in DESPH)
   std::vector<double> h_base, rho_base, Y_base;  ///< values at ti_density
-  std::vector<double> n_eff;         ///< (4 pi / 3) H^3 sum_j W_ij
+  std::vector<float> n_eff;          ///< (4 pi / 3) H^3 sum_j W_ij (a diagnostic: single precision)
   std::vector<double> div_v, curl_v, div_v_prev;
   std::vector<double> gradh_q;       ///< Hopkins 2013 eq. 5 term (H/3n)(dy/dH)/[1+(H/3n)dn/dH]
   std::vector<double> ddivv_dt;      ///< CD10 d(div v)/dt
@@ -82,17 +84,15 @@ struct Particles {
   // --- per-particle values used by the force loop ---
   std::vector<double> xvol;          ///< Hopkins x_i: m_i (DESPH) or m_i A_i^(1/gamma) (PESPH)
   std::vector<double> P_over_y2;     ///< P_i / y_i^2
-  std::vector<double> pressure;      ///< the pressure the scheme uses
-  std::vector<double> rho_thermo;    ///< density converting A <-> u: rho (DESPH), Y/S (PESPH)
+  std::vector<double> pressure;      ///< the pressure the scheme uses (conduction runs; else Engine::pressure_of)
   std::vector<double> u;             ///< specific internal energy A rho_thermo^(gamma-1)/(gamma-1)
   std::vector<double> csound;
   std::vector<double> alpha, balsara;
   std::vector<double> v_sig;         ///< max signal velocity over neighbours
-  // Derived per step (update_thermo / density) so the pair loop multiplies instead of dividing.
-  std::vector<double> q_over_x;      ///< gradh_q / xvol
-  std::vector<double> inv_x;         ///< 1 / xvol
-  std::vector<double> h_inv;         ///< 1 / H
-  std::vector<double> dt_limit;      ///< cap on the next step: thermal criterion (force.cpp) and hooks
+  /// Cap on the next step's bin from the thermal criterion (force.cpp) and hooks (limit_timestep):
+  /// Engine::bin_of_dt of their time-step, kept as a bin (1 byte, not the 8 of the time-step:
+  /// bin_of_dt is monotone, so min(bin_of_dt(dt), cap) is the bin of min(dt, limit) exactly).
+  std::vector<timebin_t> bin_limit;
   // --- timeline ---
   std::vector<integertime_t> ti_begin;    ///< start of the particle's current step
   std::vector<integertime_t> ti_density;  ///< when rho/Y/h were last computed
@@ -126,13 +126,17 @@ struct Particles {
   /// exceeded, retiring the old buffers.
   void grow(std::size_t count);
   /// Arrays that only some runs need are left empty otherwise (memory per particle): gravity's
-  /// (gacc, pot), the PM's (pm_acc) and CD10's (ddivv_dt, shear2, R_cd10, div_v_prev).
-  bool has_gravity = false, has_long_range = false, has_cd10 = false, has_ghosts = false;
+  /// (gacc, pot), the PM's (pm_acc), CD10's (ddivv_dt, shear2, R_cd10, div_v_prev) and PESPH's
+  /// (Y, Y_base; DESPH has no use for them) and conduction's (pressure, read at the neighbours).
+  bool has_gravity = false, has_long_range = false, has_cd10 = false, has_ghosts = false, has_Y = true,
+       has_pressure = true;
   bool uses(const std::string& name) const {
     if (field(name)) return true;
     if (name == "gacc" || name == "pot") return has_gravity;
     if (name == "pm_acc") return has_long_range;
     if (name == "ghost") return has_ghosts;
+    if (name == "Y" || name == "Y_base") return has_Y;
+    if (name == "pressure") return has_pressure;
     if (name == "ddivv_dt" || name == "shear2" || name == "R_cd10" || name == "div_v_prev") return has_cd10;
     return true;
   }
@@ -153,10 +157,9 @@ struct Particles {
     f("n_eff", n_eff, 1); f("div_v", div_v, 1); f("curl_v", curl_v, 1); f("div_v_prev", div_v_prev, 1);
     f("gradh_q", gradh_q, 1); f("ddivv_dt", ddivv_dt, 1); f("shear2", shear2, 1); f("R_cd10", R_cd10, 1);
     f("xvol", xvol, 1); f("P_over_y2", P_over_y2, 1); f("pressure", pressure, 1);
-    f("rho_thermo", rho_thermo, 1); f("u", u, 1); f("csound", csound, 1);
+    f("u", u, 1); f("csound", csound, 1);
     f("alpha", alpha, 1); f("balsara", balsara, 1); f("v_sig", v_sig, 1);
-    f("q_over_x", q_over_x, 1); f("inv_x", inv_x, 1); f("h_inv", h_inv, 1);
-    f("dt_limit", dt_limit, 1);
+    f("bin_limit", bin_limit, 1);
     f("ti_begin", ti_begin, 1); f("ti_density", ti_density, 1);
     f("bin", bin, 1); f("min_ngb_bin", min_ngb_bin, 1);
     f("max_ngb_bin", max_ngb_bin, 1); f("active", active, 1); f("ghost", ghost, 1);

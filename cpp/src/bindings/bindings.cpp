@@ -280,8 +280,23 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("dE_dA", [](Engine& e) { return view(e, e.p.dE_dA, 1); }, nb::keep_alive<0, 1>(),
                    "dE_thermal/dA of each gas particle at its last force evaluation")
       .def_prop_ro("density", [](Engine& e) { return view(e, e.p.rho, 1); }, nb::keep_alive<0, 1>())
-      .def_prop_ro("pressure_density", [](Engine& e) { return view(e, e.p.rho_thermo, 1); }, nb::keep_alive<0, 1>())
-      .def_prop_ro("pressure", [](Engine& e) { return view(e, e.p.pressure, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("pressure_density",
+                   [](Engine& e) {
+                     std::vector<double> v(e.p.n, 0.0);
+                     for (std::size_t i = 0; i < e.p.n; ++i)
+                       if (e.p.is_gas(i)) v[i] = e.rho_thermo_of(i);
+                     return copy_to_numpy(v.data(), v.size(), 1);
+                   },
+                   "The density converting A <-> u (rho in DESPH, Y/S in PESPH; a copy, computed).")
+      .def_prop_ro("pressure",
+                   [](Engine& e) {
+                     if (!e.p.pressure.empty()) return view(e, e.p.pressure, 1);
+                     std::vector<double> v(e.p.n);
+                     for (std::size_t i = 0; i < e.p.n; ++i) v[i] = e.pressure_of(i);
+                     return copy_to_numpy(v.data(), v.size(), 1);
+                   },
+                   nb::keep_alive<0, 1>(),
+                   "The pressure of the scheme (a view in conduction runs, else a copy, computed).")
       .def_prop_ro("h", [](Engine& e) { return view(e, e.p.h, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("alpha", [](Engine& e) { return view(e, e.p.alpha, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("balsara", [](Engine& e) { return view(e, e.p.balsara, 1); }, nb::keep_alive<0, 1>())

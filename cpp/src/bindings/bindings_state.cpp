@@ -59,9 +59,18 @@ std::unique_ptr<Engine> engine_from_state(const EngineParams& prm, nb::dict stat
     using T = typename std::decay_t<decltype(v)>::value_type;
     if (!e->p.uses(name)) return;  // not used by this run: stays empty
     if (!state.contains(name) && std::string(name) == "dE_dA") return;  // older states: diagnostic only
+    if (!state.contains(name) && std::string(name) == "bin_limit") {
+      // older states hold the time-step cap as dt_limit; between steps it caps nothing that is
+      // read before the particle's next force evaluation sets it again
+      if constexpr (std::is_same_v<T, pesph::timebin_t>) v.assign(n, pesph::timebin_t(pesph::max_bin));
+      return;
+    }
     if (!state.contains(name))
       throw std::invalid_argument(std::string("restart state lacks array '") + name + "'");
-    v = from_array<T>(state[name], n * std::size_t(dim), name);
+    nb::object arr = state[name];
+    if constexpr (std::is_same_v<T, float>)  // single-precision diagnostics (double in older states)
+      arr = nb::module_::import_("numpy").attr("ascontiguousarray")(arr, "float32");
+    v = from_array<T>(arr, n * std::size_t(dim), name);
   });
   e->ti_current = nb::cast<pesph::integertime_t>(state["ti_current"]);
   e->step_count = nb::cast<long long>(state["step_count"]);

@@ -133,7 +133,7 @@ struct LocalBuffers {
 
 template <class K, bool CD10>
 std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, bool all,
-                         const std::vector<double>& mS) {
+                         const double* mS) {
   Particles& p = e.p;
   const EngineParams& prm = e.prm;
   const double Nd = prm.kernel.n_ngb, tol = prm.kernel.n_ngb_tolerance;
@@ -181,7 +181,7 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, boo
           if (H > R_cover) regather(1.25 * H);
           // Full sums every time: in a running simulation the first guess (the drifted H) almost
           // always converges, and then no second pass over the neighbours is needed.
-          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
+          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS, s);
           H_summed = H;
           const double N = four_pi_3 * H * H * H * s.n;
           if (std::abs(N - Nd) <= tol) break;
@@ -206,13 +206,13 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, boo
         }
         if (H != H_summed) {  // the loop ended on a new H: sum once more there
           if (H > R_cover) regather(1.25 * H);
-          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS.data(), s);
+          sum_neighbours<K, true, CD10>(e, i, H, buf.nl, mS, s);
         }
         // --- store the results of particle i (only i's own entries are written: race-free) ---
         p.h[i] = H;
         p.rho[i] = s.rho;
-        p.Y[i] = s.Y;
-        p.n_eff[i] = four_pi_3 * H * H * H * s.n;
+        if (p.has_Y) p.Y[i] = s.Y;
+        p.n_eff[i] = float(four_pi_3 * H * H * H * s.n);
         // Physical divergence and curl (Huang et al. 2019 §2.3): v = w/a + H a x, grad_r = grad_x / a, so
         // div v = div_x w / a^2 + 3H and |curl v| = |curl_x w| / a^2 (a = 1, H = 0 outside cosmology).
         const double ia2 = 1.0 / (e.frame.a * e.frame.a), Hub = e.frame.hubble;
@@ -232,7 +232,7 @@ std::size_t density_loop(Engine& e, const std::vector<std::int32_t>& groups, boo
 
 template <class K>
 std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& groups, bool all,
-                                  const std::vector<double>& mS) {
+                                  const double* mS) {
   if (e.prm.viscosity.scheme_e == Viscosity::cd10) return density_loop<K, true>(e, groups, all, mS);
   return density_loop<K, false>(e, groups, all, mS);
 }
@@ -242,21 +242,48 @@ std::size_t density_dispatch_cd10(Engine& e, const std::vector<std::int32_t>& gr
 std::size_t Engine::density(bool all) {
   // dw/dt in the current particle order (the tree rebuild permutes particles; dpdt_ is scratch).
   if (prm.viscosity.scheme_e == Viscosity::cd10) update_dpdt();
-  // m_j A_j^(1/gamma) of every particle at the current time (PESPH weights; cheap O(N)).
-  mS_.resize(p.n);
-  const double ginv = 1.0 / prm.hydro.gamma;
+  // The weights of Y (PESPH): m_j A_j^(1/gamma) of every gas particle at the current time. They
+  // are the volume weights x_j that update_thermo keeps for every gas particle (xvol), so the
+  // sums read xvol and no per-particle scratch is held. Only when some x_j no longer matches
+  // the current mass and entropy (a hook changed them since the last drift, or the pass is a
+  // wake-up's at the end of a step, after the full kick of A) is a scratch copy made for this
+  // pass, so that the force loop still sees the x_j of the last update_thermo. In the set-up
+  // (xvol_free_) every gas particle's thermodynamics is recomputed after the pass: the weights
+  // are written into xvol directly. DESPH (x = m) neither sums nor stores Y: the weights are
+  // the masses and the Y sums are dropped (Particles::has_Y).
+  const double* weights = p.mass.data();
+  if (p.has_Y) {
+    const double ginv = 1.0 / prm.hydro.gamma;
+    double* x = p.xvol.data();
+    std::size_t stale = 0;
+    if (xvol_free_) {
 #pragma omp parallel for schedule(static)
-  for (std::size_t j = 0; j < p.n; ++j) mS_[j] = p.mass[j] * std::pow(p.entropy_pred[j], ginv);
+      for (std::size_t j = 0; j < p.n; ++j)
+        if (p.is_gas(j)) x[j] = p.mass[j] * std::pow(p.entropy_pred[j], ginv);
+    } else {
+#pragma omp parallel for schedule(static) reduction(+ : stale)
+      for (std::size_t j = 0; j < p.n; ++j)
+        if (p.is_gas(j)) stale += x[j] != p.mass[j] * std::pow(p.entropy_pred[j], ginv);
+    }
+    weights = x;
+    if (stale > 0) {
+      std::vector<double>(p.n).swap(mS_);
+#pragma omp parallel for schedule(static)
+      for (std::size_t j = 0; j < p.n; ++j) mS_[j] = p.is_gas(j) ? p.mass[j] * std::pow(p.entropy_pred[j], ginv) : 0.0;
+      weights = mS_.data();
+    }
+  }
   const auto groups_used = all ? tree.groups : active_groups();
   const std::size_t it = kernels::with_kernel(prm.kernel.name_e, [&](auto kern) {
-    return density_dispatch_cd10<decltype(kern)>(*this, groups_used, all, mS_);
+    return density_dispatch_cd10<decltype(kern)>(*this, groups_used, all, weights);
   });
+  std::vector<double>().swap(mS_);
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     if (!(all || p.active[i]) || !p.is_gas(i)) continue;
     p.h_base[i] = p.h[i];
     p.rho_base[i] = p.rho[i];
-    p.Y_base[i] = p.Y[i];
+    if (p.has_Y) p.Y_base[i] = p.Y[i];
     p.ti_density[i] = ti_current;
   }
   return it;

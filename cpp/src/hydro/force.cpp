@@ -56,12 +56,12 @@ inline double fmin1(double q) { return q < 1.0 ? q : 1.0; }
 /// Read-only per-particle fields of the pair terms, as raw pointers (no aliasing with the
 /// outputs, which are written once per particle after its pair loop).
 struct ForceFields {
-  const double *__restrict h_inv, *__restrict xvol, *__restrict inv_x, *__restrict q_over_x,
+  const double *__restrict h, *__restrict xvol, *__restrict gradh_q,
       *__restrict P_over_y2, *__restrict vpred, *__restrict csound, *__restrict rho, *__restrict alpha,
       *__restrict balsara, *__restrict mass, *__restrict pressure, *__restrict u;
   const timebin_t* __restrict bin;
   explicit ForceFields(const Particles& p)
-      : h_inv(p.h_inv.data()), xvol(p.xvol.data()), inv_x(p.inv_x.data()), q_over_x(p.q_over_x.data()),
+      : h(p.h.data()), xvol(p.xvol.data()), gradh_q(p.gradh_q.data()),
         P_over_y2(p.P_over_y2.data()), vpred(p.vpred.data()), csound(p.csound.data()), rho(p.rho.data()),
         alpha(p.alpha.data()), balsara(p.balsara.data()), mass(p.mass.data()), pressure(p.pressure.data()),
         u(p.u.data()), bin(p.bin.data()) {}
@@ -91,10 +91,23 @@ struct PackedNeighbours {
   }
   template <bool Conduction>
   void pack(const ForceFields& f, const std::uint32_t* pj, std::size_t n) {
-    pack_field(f.h_inv, pj, n, field(hinv));
+    // 1/H, 1/x and q/x are not stored per particle (24 B each particle): they are formed here
+    // from the packed H, x and q, with the same operations as ForceSelf's (bit for bit).
+    pack_field(f.h, pj, n, field(hinv));
     pack_field(f.xvol, pj, n, field(xvol));
-    pack_field(f.inv_x, pj, n, field(inv_x));
-    pack_field(f.q_over_x, pj, n, field(q_over_x));
+    pack_field(f.gradh_q, pj, n, field(q_over_x));
+    {
+      double* __restrict hi = field(hinv);
+      const double* __restrict x = field(xvol);
+      double* __restrict ix = field(inv_x);
+      double* __restrict qx = field(q_over_x);
+#pragma omp simd
+      for (std::size_t k = 0; k < n; ++k) {
+        hi[k] = 1.0 / hi[k];
+        ix[k] = 1.0 / x[k];
+        qx[k] = qx[k] / x[k];
+      }
+    }
     pack_field(f.P_over_y2, pj, n, field(Poy2));
     pack_vec3(f.vpred, pj, n, field(vx), field(vy), field(vz));
     pack_field(f.csound, pj, n, field(c));
@@ -229,8 +242,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         if (dec != nullptr && dec[i] > 0.0) {  // feels no hydrodynamic force, limits no one
           for (int k = 0; k < 3; ++k) p.acc[3 * i + k] = 0.0;
           p.dAdt[i] = 0.0;
-          p.dE_dA[i] = p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u[i] / p.entropy_pred[i] : 0.0;
-          p.dt_limit[i] = std::numeric_limits<double>::infinity();
+          p.dE_dA[i] = float(p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u[i] / p.entropy_pred[i] : 0.0);
+          p.bin_limit[i] = timebin_t(max_bin);
           p.v_sig[i] = 2.0 * p.csound[i];
           p.min_ngb_bin[i] = p.max_ngb_bin[i] = p.bin[i];
           continue;
@@ -242,11 +255,14 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         // Pass 2: the pair terms.
         ForceSelf me;
         me.vx = p.vpred[3 * i]; me.vy = p.vpred[3 * i + 1]; me.vz = p.vpred[3 * i + 2];
-        me.hinv = p.h_inv[i];
+        me.hinv = 1.0 / p.h[i];
         me.hinv4 = me.hinv * me.hinv * me.hinv * me.hinv;
-        me.x = p.xvol[i]; me.inv_x = p.inv_x[i]; me.q_over_x = p.q_over_x[i]; me.Poy2 = p.P_over_y2[i];
+        me.x = p.xvol[i]; me.inv_x = 1.0 / me.x; me.q_over_x = p.gradh_q[i] / me.x; me.Poy2 = p.P_over_y2[i];
         me.minv = 1.0 / p.mass[i]; me.c = p.csound[i]; me.rho = p.rho[i];
-        me.alpha = p.alpha[i]; me.B = p.balsara[i]; me.P = p.pressure[i]; me.u = p.u[i];
+        me.alpha = p.alpha[i]; me.B = p.balsara[i]; me.u = p.u[i];
+        // P_i: stored for conduction (read at the neighbours too); PESPH's dE/dA needs it
+        // otherwise, Y^gamma as update_thermo computed it.
+        me.P = Conduction ? p.pressure[i] : PE ? std::pow(p.Y[i], g) : 0.0;
         nb.pack<Conduction>(fields, sel.j.data(), sel.n);
         const ForceSums s = pair_terms<K, Conduction, PE>(nb, me, sel.n, sel.dx.data(), sel.dy.data(), sel.dz.data(),
                                                           sel.r2.data(), dcl, alpha_c, cv, ch);
@@ -266,7 +282,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         }
         const double dAdt = dEdA > 0.0 ? s.du / dEdA : 0.0;
         p.dAdt[i] = dAdt;
-        p.dE_dA[i] = p.mass[i] * dEdA;
+        p.dE_dA[i] = float(p.mass[i] * dEdA);
         // Thermal time-step criterion dt <= eta_thermal A/|dA/dt| (physical time) on the rate
         // of this evaluation; it sets the cap of the coming step (hooks may lower it further with
         // limit_timestep; assign_timesteps resets it once used). PESPH: both signs, because E is
@@ -275,8 +291,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         // heating step of any length converts exactly; only cooling rates, which could drive A
         // to the floor of the kick, are limited.
         const bool thermal = dAdt < 0.0 || (PE && dAdt > 0.0);
-        p.dt_limit[i] = thermal ? eta_th * A / (std::abs(dAdt) * rate_phys)
-                                : std::numeric_limits<double>::infinity();
+        p.bin_limit[i] = thermal ? e.bin_of_dt(eta_th * A / (std::abs(dAdt) * rate_phys)) : timebin_t(max_bin);
         p.v_sig[i] = s.vsig_max;
         p.min_ngb_bin[i] = timebin_t(std::min(s.min_bin, 127.0));
         p.max_ngb_bin[i] = timebin_t(s.max_bin);

@@ -93,7 +93,13 @@ timebin_t Engine::criteria_bin(std::size_t i) const {
   }
   // |physical acceleration| = |dw/dt| / a (cosmology.hpp)
   if (a2 > 0.0) dt = std::min(dt, std::sqrt(2.0 * prm.time_integration.eta_acc * L * frame.a / std::sqrt(a2)));
-  dt = std::min(dt, p.dt_limit[i]);
+  // The cap of the thermal criterion and the hooks, as a bin: bin_of_dt(min(dt, limit)) equals
+  // min(bin_of_dt(dt), bin_of_dt(limit)) because bin_of_dt is monotone.
+  return std::min(bin_of_dt(dt), p.bin_limit[i]);
+}
+
+timebin_t Engine::bin_of_dt(double dt) const {
+  if (std::isnan(dt)) return timebin_t(max_bin);
   double dtau = prm.cosmology.enabled ? dt * frame.hubble : dt;
   dtau = std::min(dtau, prm.time_integration.dt_max);
   dtau = std::max(dtau, prm.time_integration.dt_min);
@@ -144,7 +150,7 @@ void Engine::assign_timesteps(bool pm_synced) {
     const bool gas = p.is_gas(i);
     const double A_full = gas ? std::max(p.entropy[i] + frame.factor(f_entropy, mid_old, now) * p.dAdt[i], 0.5 * p.entropy[i]) : 0.0;
     int b = criteria_bin(i);
-    p.dt_limit[i] = std::numeric_limits<double>::infinity();  // a hook's cap holds for one step
+    p.bin_limit[i] = timebin_t(max_bin);  // a hook's cap holds for one step
     b = std::min<int>(b, p.bin[i] + 1);  // grow by at most a factor 2 per step
     if (prm.time_integration.limiter && gas) b = std::min<int>(b, p.min_ngb_bin[i] + lim);
     b = align_bin(timebin_t(std::clamp(b, 0, max_bin)), ti_current);
@@ -305,7 +311,7 @@ void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<doub
     if (!(u_new[k] > 0.0) || !std::isfinite(u_new[k]))
       throw std::invalid_argument("set_u: internal energy must be positive and finite");
     // physical u -> comoving u_c = u a^(3(gamma-1)) (particles.hpp)
-    const double A = (prm.hydro.gamma - 1.0) * (u_new[k] / frame.hfac) / std::pow(p.rho_thermo[j], prm.hydro.gamma - 1.0);
+    const double A = (prm.hydro.gamma - 1.0) * (u_new[k] / frame.hfac) / std::pow(rho_thermo_of(j), prm.hydro.gamma - 1.0);
     const double c_old = p.csound[j];
     // The new entropy holds from now on: both the kicked and the predicted values take it.
     p.entropy[j] = A;
