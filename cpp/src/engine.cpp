@@ -257,7 +257,7 @@ void Engine::update_thermo(std::size_t i) {
   p.xvol[i] = x;
   if (p.has_pressure) p.pressure[i] = P;
   p.P_over_y2[i] = P / (y * y);
-  p.u[i] = P / ((g - 1.0) * rho_th);
+  if (!p.u.empty()) p.u[i] = P / ((g - 1.0) * rho_th);
   p.csound[i] = std::sqrt(g * P / rho_th);
 }
 
@@ -269,12 +269,12 @@ double Engine::rho_thermo_of(std::size_t i) const {
 }
 
 double Engine::pressure_of(std::size_t i) const {
-  // update_thermo's P: Y^gamma exactly (PESPH); DESPH (gamma-1) rho u (to round-off, from the
-  // stored u: A may have been kicked since).
+  // update_thermo's P: Y^gamma exactly (PESPH); DESPH rho c^2 / gamma (to round-off, from the
+  // stored c: A may have been kicked since).
   if (!p.pressure.empty()) return p.pressure[i];
   if (!p.is_gas(i)) return 0.0;
   if (prm.hydro.formulation_e == Formulation::pressure_entropy) return std::pow(p.Y[i], prm.hydro.gamma);
-  return (prm.hydro.gamma - 1.0) * p.rho[i] * p.u[i];
+  return p.rho[i] * p.csound[i] * p.csound[i] / prm.hydro.gamma;
 }
 
 void Engine::initialise() {
@@ -314,6 +314,7 @@ void Engine::initialise() {
     }
   }
   xvol_free_ = false;
+  if (!p.uses("u")) std::vector<double>().swap(p.u);  // the initial u is in the entropies now
   for (std::size_t i = 0; i < p.n; ++i) {
     p.entropy[i] = p.entropy_pred[i];
     if (!p.is_gas(i)) continue;
@@ -569,7 +570,7 @@ Conserved Engine::conserved() const {
     c.angular_momentum[1] += m * (x[2] * v[0] - x[0] * v[2]);
     c.angular_momentum[2] += m * (x[0] * v[1] - x[1] * v[0]);
     c.kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    c.thermal += m * p.u[i] * frame.hfac;  // physical u
+    c.thermal += m * p.u_of(i, prm.hydro.gamma) * frame.hfac;  // physical u
   }
   return c;
 }

@@ -18,6 +18,7 @@ struct NonFinite {
 /// active gas particles (all particles if `all`), for NaN or inf. Only active particles change in a
 /// step's kicks, and the drift of inactive ones uses their (already checked) vel and acc, so after
 /// every step this finds the first corrupted particle. Returns the lowest such index.
-NonFinite find_non_finite(const Particles& p, bool all);
+/// `gamma`: the adiabatic index (u of runs that do not store it: Particles::u_of).
+NonFinite find_non_finite(const Particles& p, bool all, double gamma);
 
 }  // namespace pesph

@@ -85,7 +85,9 @@ struct Particles {
   std::vector<double> xvol;          ///< Hopkins x_i: m_i (DESPH) or m_i A_i^(1/gamma) (PESPH)
   std::vector<double> P_over_y2;     ///< P_i / y_i^2
   std::vector<double> pressure;      ///< the pressure the scheme uses (conduction runs; else Engine::pressure_of)
-  std::vector<double> u;             ///< specific internal energy A rho_thermo^(gamma-1)/(gamma-1)
+  /// specific internal energy A rho_thermo^(gamma-1)/(gamma-1): stored in conduction runs (read
+  /// at the neighbours) and during the set-up (the initial conditions' u); else u_of()
+  std::vector<double> u;
   std::vector<double> csound;
   std::vector<double> alpha, balsara;
   std::vector<double> v_sig;         ///< max signal velocity over neighbours
@@ -127,16 +129,24 @@ struct Particles {
   void grow(std::size_t count);
   /// Arrays that only some runs need are left empty otherwise (memory per particle): gravity's
   /// (gacc, pot), the PM's (pm_acc), CD10's (ddivv_dt, shear2, R_cd10, div_v_prev) and PESPH's
-  /// (Y, Y_base; DESPH has no use for them) and conduction's (pressure, read at the neighbours).
+  /// (Y, Y_base; DESPH has no use for them) and conduction's (pressure and u, read at the
+  /// neighbours).
   bool has_gravity = false, has_long_range = false, has_cd10 = false, has_ghosts = false, has_Y = true,
        has_pressure = true;
+  /// u of gas particle i: the stored value, else from the sound speed, u = c^2 / (gamma (gamma-1))
+  /// (update_thermo's c = sqrt(gamma P / rho_thermo), u = P / ((gamma-1) rho_thermo); equal to
+  /// round-off). 0 for collisionless particles.
+  double u_of(std::size_t i, double gamma) const {
+    if (!u.empty()) return u[i];
+    return is_gas(i) ? csound[i] * csound[i] / (gamma * (gamma - 1.0)) : 0.0;
+  }
   bool uses(const std::string& name) const {
     if (field(name)) return true;
     if (name == "gacc" || name == "pot") return has_gravity;
     if (name == "pm_acc") return has_long_range;
     if (name == "ghost") return has_ghosts;
     if (name == "Y" || name == "Y_base") return has_Y;
-    if (name == "pressure") return has_pressure;
+    if (name == "pressure" || name == "u") return has_pressure;
     if (name == "ddivv_dt" || name == "shear2" || name == "R_cd10" || name == "div_v_prev") return has_cd10;
     return true;
   }

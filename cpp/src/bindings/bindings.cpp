@@ -180,9 +180,9 @@ NB_MODULE(_engine, m) {
              pesph::NonFinite r;
              if (e.p.n > 65536) {
                nb::gil_scoped_release release;
-               r = pesph::find_non_finite(e.p, all);
+               r = pesph::find_non_finite(e.p, all, e.prm.hydro.gamma);
              } else {
-               r = pesph::find_non_finite(e.p, all);  // microseconds: keep the GIL
+               r = pesph::find_non_finite(e.p, all, e.prm.hydro.gamma);  // microseconds: keep the GIL
              }
              if (!r.found) return nb::none();
              nb::dict d;
@@ -267,14 +267,16 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("potential", [](Engine& e) { return view(e, e.p.pot, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("u",
                    [](Engine& e) {
-                     if (!e.prm.cosmology.enabled) return view(e, e.p.u, 1);
-                     std::vector<double> u(e.p.u.begin(), e.p.u.end());
-                     for (double& x : u) x *= e.frame.hfac;
+                     if (!e.prm.cosmology.enabled && !e.p.u.empty()) return view(e, e.p.u, 1);
+                     std::vector<double> u(e.p.n);
+                     const double g = e.prm.hydro.gamma;
+                     for (std::size_t i = 0; i < e.p.n; ++i) u[i] = e.p.u_of(i, g) * e.frame.hfac;
                      return copy_to_numpy(u.data(), u.size(), 1);
                    },
                    nb::keep_alive<0, 1>(),
                    "Physical specific internal energy (a copy in comoving runs, where the engine holds "
-                   "u_c = u a^3(gamma-1)).")
+                   "u_c = u a^3(gamma-1), and in runs without conduction, which compute it from the "
+                   "sound speed).")
       .def_prop_ro("entropy", [](Engine& e) { return view(e, e.p.entropy_pred, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("dAdt", [](Engine& e) { return view(e, e.p.dAdt, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("dE_dA", [](Engine& e) { return view(e, e.p.dE_dA, 1); }, nb::keep_alive<0, 1>(),

@@ -242,7 +242,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         if (dec != nullptr && dec[i] > 0.0) {  // feels no hydrodynamic force, limits no one
           for (int k = 0; k < 3; ++k) p.acc[3 * i + k] = 0.0;
           p.dAdt[i] = 0.0;
-          p.dE_dA[i] = float(p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u[i] / p.entropy_pred[i] : 0.0);
+          p.dE_dA[i] = float(p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u_of(i, g) / p.entropy_pred[i] : 0.0);
           p.bin_limit[i] = timebin_t(max_bin);
           p.v_sig[i] = 2.0 * p.csound[i];
           p.min_ngb_bin[i] = p.max_ngb_bin[i] = p.bin[i];
@@ -259,7 +259,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         me.hinv4 = me.hinv * me.hinv * me.hinv * me.hinv;
         me.x = p.xvol[i]; me.inv_x = 1.0 / me.x; me.q_over_x = p.gradh_q[i] / me.x; me.Poy2 = p.P_over_y2[i];
         me.minv = 1.0 / p.mass[i]; me.c = p.csound[i]; me.rho = p.rho[i];
-        me.alpha = p.alpha[i]; me.B = p.balsara[i]; me.u = p.u[i];
+        me.alpha = p.alpha[i]; me.B = p.balsara[i];
+        me.u = Conduction ? p.u[i] : p.u_of(i, g);
         // P_i: stored for conduction (read at the neighbours too); PESPH's dE/dA needs it
         // otherwise, Y^gamma as update_thermo computed it.
         me.P = Conduction ? p.pressure[i] : PE ? std::pow(p.Y[i], g) : 0.0;

@@ -82,7 +82,7 @@ void Engine::make_collisionless(std::size_t i) {
     p.acc[3 * i + k] = 0.0;
   }
   p.dAdt[i] = 0.0;
-  p.u[i] = 0.0;
+  if (!p.u.empty()) p.u[i] = 0.0;
   p.entropy[i] = p.entropy_pred[i] = 0.0;
   p.h[i] = p.h_base[i] = 0.0;
   p.alpha[i] = 0.0;
