@@ -193,6 +193,16 @@ def _format_seconds(s: float) -> str:
     return f"{int(s // 3600)} h {int(s % 3600 // 60)} min"
 
 
+
+def _release_freed_memory() -> None:
+    """Hand back to the system the heap pages an output phase (snapshot, restart file, good
+    state) freed: glibc keeps them resident in its arenas, and the next phase's transient
+    buffers, allocated on other threads or in other sizes, would add to them (docs/performance.md
+    "Memory"). Milliseconds, once per output."""
+    from pesph import _engine
+
+    _engine.release_free_memory()
+
 class Simulation:
     """One run of the engine driven by a parameter file.
 
@@ -460,6 +470,8 @@ class Simulation:
         with _writing(path, "snapshot"):
             write_snapshot(path, parts, header, cfg, overwrite=self.restart, collisionless=others,
                            h_scaled=cfg.Cosmology.enabled and cfg.Cosmology.h_scaled_units)
+        del parts, others
+        _release_freed_memory()
         self.snapshots_written.append(path)
         self._io_seconds += _time.perf_counter() - t0
         log.debug("wrote %s at t = %g", path, self.engine.time)
@@ -506,6 +518,8 @@ class Simulation:
         state, meta = self._capture(reason)
         with _writing(path, "restart file"):
             write_restart(path, state, self.config, meta)
+        del state
+        _release_freed_memory()
         self._io_seconds += _time.perf_counter() - t0
         return path
 
@@ -759,6 +773,8 @@ class Simulation:
                     else "there is none yet")
             log.warning("%s: could not keep the last good state: %s; %s", path, _reason(exc),
                         kept)
+        del state
+        _release_freed_memory()
         self._good_cost = _time.perf_counter() - t0
         self._stepping_since_good = 0.0
 

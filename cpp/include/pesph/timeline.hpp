@@ -3,6 +3,7 @@
 // has a step of 2^b ticks and may only start a step at a multiple of 2^b. Integer arithmetic makes
 // synchronisation exact and restarts bitwise reproducible.
 #pragma once
+#include <cmath>
 #include <cstdint>
 
 namespace pesph {
@@ -19,9 +20,10 @@ inline integertime_t bin_ticks(timebin_t b) { return integertime_t(1) << b; }
 /// Largest bin whose step length in ticks is <= dt_ticks (0 if dt_ticks < 2; max_bin at most).
 inline timebin_t bin_for_ticks(double dt_ticks) {
   if (!(dt_ticks >= 2.0)) return 0;
-  int b = 0;
-  while (b < max_bin && double(integertime_t(1) << (b + 1)) <= dt_ticks) ++b;
-  return timebin_t(b);
+  // 2^b <= dt_ticks  <=>  b <= floor(log2 dt_ticks) = ilogb(dt_ticks) (exact: the binary
+  // exponent; INT_MAX for infinity)
+  const int e = std::ilogb(dt_ticks);
+  return timebin_t(e < max_bin ? e : max_bin);
 }
 
 /// Largest bin b' <= b such that a step of bin b' may start at tick ti (ti % 2^b' == 0).

@@ -359,6 +359,8 @@ NB_MODULE(_engine, m) {
   m.def("kernel_dw", [](const std::string& name, std::vector<double> q) { return kernel_values(name, q, true); },
         "name"_a, "q"_a, "sigma * dw/dq: dW/dr = kernel_dw(r/H) / H^4.");
   m.def("set_num_threads", [](int n) { omp_set_num_threads(n); }, "n"_a);
+  m.def("release_free_memory", &pesph::release_free_memory,
+        "Return the C heap's free pages to the system (glibc malloc_trim; no-op elsewhere).");
   m.def("get_max_threads", []() { return omp_get_max_threads(); });
   m.attr("max_bin") = pesph::max_bin;
   m.def("timeline_bin_for_ticks", [](double dt_ticks) { return int(pesph::bin_for_ticks(dt_ticks)); },

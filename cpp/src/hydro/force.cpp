@@ -39,6 +39,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "pesph/engine.hpp"
 #include "pesph/select.hpp"
@@ -56,16 +57,34 @@ inline double fmin1(double q) { return q < 1.0 ? q : 1.0; }
 /// Read-only per-particle fields of the pair terms, as raw pointers (no aliasing with the
 /// outputs, which are written once per particle after its pair loop).
 struct ForceFields {
-  const double *__restrict h, *__restrict xvol, *__restrict gradh_q,
+  const double *__restrict h_inv, *__restrict xvol, *__restrict inv_x, *__restrict q_over_x,
       *__restrict P_over_y2, *__restrict vpred, *__restrict csound, *__restrict rho, *__restrict alpha,
       *__restrict balsara, *__restrict mass, *__restrict pressure, *__restrict u;
   const timebin_t* __restrict bin;
-  explicit ForceFields(const Particles& p)
-      : h(p.h.data()), xvol(p.xvol.data()), gradh_q(p.gradh_q.data()),
+  /// `derived`: 1/H, 1/x and q/x of every particle, n each (force_derived)
+  ForceFields(const Particles& p, const double* derived)
+      : h_inv(derived), xvol(p.xvol.data()), inv_x(derived + p.n), q_over_x(derived + 2 * p.n),
         P_over_y2(p.P_over_y2.data()), vpred(p.vpred.data()), csound(p.csound.data()), rho(p.rho.data()),
         alpha(p.alpha.data()), balsara(p.balsara.data()), mass(p.mass.data()), pressure(p.pressure.data()),
         u(p.u.data()), bin(p.bin.data()) {}
 };
+
+/// 1/H, 1/x and q/x of every gas particle for one force pass (3 n doubles; the pair loop
+/// multiplies by them instead of dividing). Not stored between passes (24 B per particle): n
+/// divisions per pass and field instead of one per pair, freed when the pass ends.
+std::unique_ptr<double[]> force_derived(const Particles& p) {
+  const std::size_t n = p.n;
+  std::unique_ptr<double[]> d(new double[3 * n + 1]);
+  double *__restrict hi = d.get(), *__restrict ix = hi + n, *__restrict qx = ix + n;
+  const double *__restrict h = p.h.data(), *__restrict x = p.xvol.data(), *__restrict q = p.gradh_q.data();
+#pragma omp parallel for simd schedule(static)
+  for (std::size_t j = 0; j < n; ++j) {  // collisionless rows: never packed (gas neighbours only)
+    hi[j] = 1.0 / h[j];
+    ix[j] = 1.0 / x[j];
+    qx[j] = q[j] / x[j];
+  }
+  return d;
+}
 
 /// Particle i's side of its pairs.
 struct ForceSelf {
@@ -91,23 +110,10 @@ struct PackedNeighbours {
   }
   template <bool Conduction>
   void pack(const ForceFields& f, const std::uint32_t* pj, std::size_t n) {
-    // 1/H, 1/x and q/x are not stored per particle (24 B each particle): they are formed here
-    // from the packed H, x and q, with the same operations as ForceSelf's (bit for bit).
-    pack_field(f.h, pj, n, field(hinv));
+    pack_field(f.h_inv, pj, n, field(hinv));
     pack_field(f.xvol, pj, n, field(xvol));
-    pack_field(f.gradh_q, pj, n, field(q_over_x));
-    {
-      double* __restrict hi = field(hinv);
-      const double* __restrict x = field(xvol);
-      double* __restrict ix = field(inv_x);
-      double* __restrict qx = field(q_over_x);
-#pragma omp simd
-      for (std::size_t k = 0; k < n; ++k) {
-        hi[k] = 1.0 / hi[k];
-        ix[k] = 1.0 / x[k];
-        qx[k] = qx[k] / x[k];
-      }
-    }
+    pack_field(f.inv_x, pj, n, field(inv_x));
+    pack_field(f.q_over_x, pj, n, field(q_over_x));
     pack_field(f.P_over_y2, pj, n, field(Poy2));
     pack_vec3(f.vpred, pj, n, field(vx), field(vy), field(vz));
     pack_field(f.csound, pj, n, field(c));
@@ -219,7 +225,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
   const double dcl = prm.hydro.density_contrast_limit, alpha_c = prm.conduction.alpha_cond;
   const MinImage img = e.tree.image();
   const double cv = e.frame.visc_v, ch = e.frame.visc_h;  // comoving frame factors (1, 0 outside cosmology)
-  const ForceFields fields(p);
+  const std::unique_ptr<double[]> derived = force_derived(p);
+  const ForceFields fields(p, derived.get());
   // Decoupled wind particles (subgrid/decoupling.hpp): no pair term with any particle.
   const double* dec = decoupled_flags(p);
 #pragma omp parallel
@@ -255,9 +262,9 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         // Pass 2: the pair terms.
         ForceSelf me;
         me.vx = p.vpred[3 * i]; me.vy = p.vpred[3 * i + 1]; me.vz = p.vpred[3 * i + 2];
-        me.hinv = 1.0 / p.h[i];
+        me.hinv = fields.h_inv[i];
         me.hinv4 = me.hinv * me.hinv * me.hinv * me.hinv;
-        me.x = p.xvol[i]; me.inv_x = 1.0 / me.x; me.q_over_x = p.gradh_q[i] / me.x; me.Poy2 = p.P_over_y2[i];
+        me.x = p.xvol[i]; me.inv_x = fields.inv_x[i]; me.q_over_x = fields.q_over_x[i]; me.Poy2 = p.P_over_y2[i];
         me.minv = 1.0 / p.mass[i]; me.c = p.csound[i]; me.rho = p.rho[i];
         me.alpha = p.alpha[i]; me.B = p.balsara[i];
         me.u = Conduction ? p.u[i] : p.u_of(i, g);

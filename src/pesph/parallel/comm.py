@@ -67,13 +67,14 @@ def world():
     installed), else :class:`SerialComm`. ``PESPH_NO_MPI=1`` forces the serial stand-in."""
     global _WORLD
     if _WORLD is None:
-        if os.environ.get("PESPH_NO_MPI") == "1" or not mpi_available():
+        # Not started by a launcher: no MPI_Init (initialising the MPI library costs ~13 MB of
+        # resident memory and its start-up time in a serial run).
+        if os.environ.get("PESPH_NO_MPI") == "1" or not mpi_available() or not launched_by_mpiexec():
             _WORLD = SerialComm()
         else:
             from mpi4py import MPI
 
-            _WORLD = MPI.COMM_WORLD if MPI.COMM_WORLD.Get_size() > 1 or launched_by_mpiexec() \
-                else SerialComm()
+            _WORLD = MPI.COMM_WORLD
     return _WORLD
 
 
