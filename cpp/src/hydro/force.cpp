@@ -61,21 +61,28 @@ struct ForceFields {
       *__restrict P_over_y2, *__restrict vpred, *__restrict csound, *__restrict rho, *__restrict alpha,
       *__restrict balsara, *__restrict mass, *__restrict pressure, *__restrict u;
   const timebin_t* __restrict bin;
-  /// `derived`: 1/H, 1/x and q/x of every particle, n each (force_derived)
-  ForceFields(const Particles& p, const double* derived)
-      : h_inv(derived), xvol(p.xvol.data()), inv_x(derived + p.n), q_over_x(derived + 2 * p.n),
+  /// 1/H, 1/x and q/x of every particle (force_derived)
+  ForceFields(const Particles& p, const double* hi, const double* ix, const double* qx)
+      : h_inv(hi), xvol(p.xvol.data()), inv_x(ix), q_over_x(qx),
         P_over_y2(p.P_over_y2.data()), vpred(p.vpred.data()), csound(p.csound.data()), rho(p.rho.data()),
         alpha(p.alpha.data()), balsara(p.balsara.data()), mass(p.mass.data()), pressure(p.pressure.data()),
         u(p.u.data()), bin(p.bin.data()) {}
 };
 
-/// 1/H, 1/x and q/x of every gas particle for one force pass (3 n doubles; the pair loop
-/// multiplies by them instead of dividing). Not stored between passes (24 B per particle): n
-/// divisions per pass and field instead of one per pair, freed when the pass ends.
-std::unique_ptr<double[]> force_derived(const Particles& p) {
+/// 1/H, 1/x and q/x of every gas particle for one force pass (the pair loop multiplies by them
+/// instead of dividing). Not stored between passes (24 B per particle): n divisions per pass and
+/// field instead of one per pair, freed when the pass ends. Three allocations, not one block of
+/// 3 n: offsets of n doubles put the three gathers of a neighbour in the same cache sets when 8 n
+/// is a multiple of 4 KiB (quintic-84 force loop 6-10 % slower, 48^3 box).
+struct ForceDerived {
+  std::unique_ptr<double[]> h_inv, inv_x, q_over_x;
+};
+
+ForceDerived force_derived(const Particles& p) {
   const std::size_t n = p.n;
-  std::unique_ptr<double[]> d(new double[3 * n + 1]);
-  double *__restrict hi = d.get(), *__restrict ix = hi + n, *__restrict qx = ix + n;
+  ForceDerived d{std::unique_ptr<double[]>(new double[n + 1]), std::unique_ptr<double[]>(new double[n + 1]),
+                 std::unique_ptr<double[]>(new double[n + 1])};
+  double *__restrict hi = d.h_inv.get(), *__restrict ix = d.inv_x.get(), *__restrict qx = d.q_over_x.get();
   const double *__restrict h = p.h.data(), *__restrict x = p.xvol.data(), *__restrict q = p.gradh_q.data();
 #pragma omp parallel for simd schedule(static)
   for (std::size_t j = 0; j < n; ++j) {  // collisionless rows: never packed (gas neighbours only)
@@ -225,8 +232,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
   const double dcl = prm.hydro.density_contrast_limit, alpha_c = prm.conduction.alpha_cond;
   const MinImage img = e.tree.image();
   const double cv = e.frame.visc_v, ch = e.frame.visc_h;  // comoving frame factors (1, 0 outside cosmology)
-  const std::unique_ptr<double[]> derived = force_derived(p);
-  const ForceFields fields(p, derived.get());
+  const ForceDerived derived = force_derived(p);
+  const ForceFields fields(p, derived.h_inv.get(), derived.inv_x.get(), derived.q_over_x.get());
   // Decoupled wind particles (subgrid/decoupling.hpp): no pair term with any particle.
   const double* dec = decoupled_flags(p);
 #pragma omp parallel
