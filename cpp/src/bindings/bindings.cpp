@@ -180,9 +180,9 @@ NB_MODULE(_engine, m) {
              pesph::NonFinite r;
              if (e.p.n > 65536) {
                nb::gil_scoped_release release;
-               r = pesph::find_non_finite(e.p, all);
+               r = pesph::find_non_finite(e.p, all, e.prm.hydro.gamma);
              } else {
-               r = pesph::find_non_finite(e.p, all);  // microseconds: keep the GIL
+               r = pesph::find_non_finite(e.p, all, e.prm.hydro.gamma);  // microseconds: keep the GIL
              }
              if (!r.found) return nb::none();
              nb::dict d;
@@ -267,21 +267,38 @@ NB_MODULE(_engine, m) {
       .def_prop_ro("potential", [](Engine& e) { return view(e, e.p.pot, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("u",
                    [](Engine& e) {
-                     if (!e.prm.cosmology.enabled) return view(e, e.p.u, 1);
-                     std::vector<double> u(e.p.u.begin(), e.p.u.end());
-                     for (double& x : u) x *= e.frame.hfac;
+                     if (!e.prm.cosmology.enabled && !e.p.u.empty()) return view(e, e.p.u, 1);
+                     std::vector<double> u(e.p.n);
+                     const double g = e.prm.hydro.gamma;
+                     for (std::size_t i = 0; i < e.p.n; ++i) u[i] = e.p.u_of(i, g) * e.frame.hfac;
                      return copy_to_numpy(u.data(), u.size(), 1);
                    },
                    nb::keep_alive<0, 1>(),
                    "Physical specific internal energy (a copy in comoving runs, where the engine holds "
-                   "u_c = u a^3(gamma-1)).")
+                   "u_c = u a^3(gamma-1), and in runs without conduction, which compute it from the "
+                   "sound speed).")
       .def_prop_ro("entropy", [](Engine& e) { return view(e, e.p.entropy_pred, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("dAdt", [](Engine& e) { return view(e, e.p.dAdt, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("dE_dA", [](Engine& e) { return view(e, e.p.dE_dA, 1); }, nb::keep_alive<0, 1>(),
                    "dE_thermal/dA of each gas particle at its last force evaluation")
       .def_prop_ro("density", [](Engine& e) { return view(e, e.p.rho, 1); }, nb::keep_alive<0, 1>())
-      .def_prop_ro("pressure_density", [](Engine& e) { return view(e, e.p.rho_thermo, 1); }, nb::keep_alive<0, 1>())
-      .def_prop_ro("pressure", [](Engine& e) { return view(e, e.p.pressure, 1); }, nb::keep_alive<0, 1>())
+      .def_prop_ro("pressure_density",
+                   [](Engine& e) {
+                     std::vector<double> v(e.p.n, 0.0);
+                     for (std::size_t i = 0; i < e.p.n; ++i)
+                       if (e.p.is_gas(i)) v[i] = e.rho_thermo_of(i);
+                     return copy_to_numpy(v.data(), v.size(), 1);
+                   },
+                   "The density converting A <-> u (rho in DESPH, Y/S in PESPH; a copy, computed).")
+      .def_prop_ro("pressure",
+                   [](Engine& e) {
+                     if (!e.p.pressure.empty()) return view(e, e.p.pressure, 1);
+                     std::vector<double> v(e.p.n);
+                     for (std::size_t i = 0; i < e.p.n; ++i) v[i] = e.pressure_of(i);
+                     return copy_to_numpy(v.data(), v.size(), 1);
+                   },
+                   nb::keep_alive<0, 1>(),
+                   "The pressure of the scheme (a view in conduction runs, else a copy, computed).")
       .def_prop_ro("h", [](Engine& e) { return view(e, e.p.h, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("alpha", [](Engine& e) { return view(e, e.p.alpha, 1); }, nb::keep_alive<0, 1>())
       .def_prop_ro("balsara", [](Engine& e) { return view(e, e.p.balsara, 1); }, nb::keep_alive<0, 1>())
@@ -342,6 +359,8 @@ NB_MODULE(_engine, m) {
   m.def("kernel_dw", [](const std::string& name, std::vector<double> q) { return kernel_values(name, q, true); },
         "name"_a, "q"_a, "sigma * dw/dq: dW/dr = kernel_dw(r/H) / H^4.");
   m.def("set_num_threads", [](int n) { omp_set_num_threads(n); }, "n"_a);
+  m.def("release_free_memory", &pesph::release_free_memory,
+        "Return the C heap's free pages to the system (glibc malloc_trim; no-op elsewhere).");
   m.def("get_max_threads", []() { return omp_get_max_threads(); });
   m.attr("max_bin") = pesph::max_bin;
   m.def("timeline_bin_for_ticks", [](double dt_ticks) { return int(pesph::bin_for_ticks(dt_ticks)); },

@@ -39,6 +39,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "pesph/engine.hpp"
 #include "pesph/select.hpp"
@@ -60,12 +61,37 @@ struct ForceFields {
       *__restrict P_over_y2, *__restrict vpred, *__restrict csound, *__restrict rho, *__restrict alpha,
       *__restrict balsara, *__restrict mass, *__restrict pressure, *__restrict u;
   const timebin_t* __restrict bin;
-  explicit ForceFields(const Particles& p)
-      : h_inv(p.h_inv.data()), xvol(p.xvol.data()), inv_x(p.inv_x.data()), q_over_x(p.q_over_x.data()),
+  /// 1/H, 1/x and q/x of every particle (force_derived)
+  ForceFields(const Particles& p, const double* hi, const double* ix, const double* qx)
+      : h_inv(hi), xvol(p.xvol.data()), inv_x(ix), q_over_x(qx),
         P_over_y2(p.P_over_y2.data()), vpred(p.vpred.data()), csound(p.csound.data()), rho(p.rho.data()),
         alpha(p.alpha.data()), balsara(p.balsara.data()), mass(p.mass.data()), pressure(p.pressure.data()),
         u(p.u.data()), bin(p.bin.data()) {}
 };
+
+/// 1/H, 1/x and q/x of every gas particle for one force pass (the pair loop multiplies by them
+/// instead of dividing). Not stored between passes (24 B per particle): n divisions per pass and
+/// field instead of one per pair, freed when the pass ends. Three allocations, not one block of
+/// 3 n: offsets of n doubles put the three gathers of a neighbour in the same cache sets when 8 n
+/// is a multiple of 4 KiB (quintic-84 force loop 6-10 % slower, 48^3 box).
+struct ForceDerived {
+  std::unique_ptr<double[]> h_inv, inv_x, q_over_x;
+};
+
+ForceDerived force_derived(const Particles& p) {
+  const std::size_t n = p.n;
+  ForceDerived d{std::unique_ptr<double[]>(new double[n + 1]), std::unique_ptr<double[]>(new double[n + 1]),
+                 std::unique_ptr<double[]>(new double[n + 1])};
+  double *__restrict hi = d.h_inv.get(), *__restrict ix = d.inv_x.get(), *__restrict qx = d.q_over_x.get();
+  const double *__restrict h = p.h.data(), *__restrict x = p.xvol.data(), *__restrict q = p.gradh_q.data();
+#pragma omp parallel for simd schedule(static)
+  for (std::size_t j = 0; j < n; ++j) {  // collisionless rows: never packed (gas neighbours only)
+    hi[j] = 1.0 / h[j];
+    ix[j] = 1.0 / x[j];
+    qx[j] = q[j] / x[j];
+  }
+  return d;
+}
 
 /// Particle i's side of its pairs.
 struct ForceSelf {
@@ -206,7 +232,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
   const double dcl = prm.hydro.density_contrast_limit, alpha_c = prm.conduction.alpha_cond;
   const MinImage img = e.tree.image();
   const double cv = e.frame.visc_v, ch = e.frame.visc_h;  // comoving frame factors (1, 0 outside cosmology)
-  const ForceFields fields(p);
+  const ForceDerived derived = force_derived(p);
+  const ForceFields fields(p, derived.h_inv.get(), derived.inv_x.get(), derived.q_over_x.get());
   // Decoupled wind particles (subgrid/decoupling.hpp): no pair term with any particle.
   const double* dec = decoupled_flags(p);
 #pragma omp parallel
@@ -229,8 +256,8 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         if (dec != nullptr && dec[i] > 0.0) {  // feels no hydrodynamic force, limits no one
           for (int k = 0; k < 3; ++k) p.acc[3 * i + k] = 0.0;
           p.dAdt[i] = 0.0;
-          p.dE_dA[i] = p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u[i] / p.entropy_pred[i] : 0.0;
-          p.dt_limit[i] = std::numeric_limits<double>::infinity();
+          p.dE_dA[i] = float(p.entropy_pred[i] > 0.0 ? p.mass[i] * p.u_of(i, g) / p.entropy_pred[i] : 0.0);
+          p.bin_limit[i] = timebin_t(max_bin);
           p.v_sig[i] = 2.0 * p.csound[i];
           p.min_ngb_bin[i] = p.max_ngb_bin[i] = p.bin[i];
           continue;
@@ -242,11 +269,15 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         // Pass 2: the pair terms.
         ForceSelf me;
         me.vx = p.vpred[3 * i]; me.vy = p.vpred[3 * i + 1]; me.vz = p.vpred[3 * i + 2];
-        me.hinv = p.h_inv[i];
+        me.hinv = fields.h_inv[i];
         me.hinv4 = me.hinv * me.hinv * me.hinv * me.hinv;
-        me.x = p.xvol[i]; me.inv_x = p.inv_x[i]; me.q_over_x = p.q_over_x[i]; me.Poy2 = p.P_over_y2[i];
+        me.x = p.xvol[i]; me.inv_x = fields.inv_x[i]; me.q_over_x = fields.q_over_x[i]; me.Poy2 = p.P_over_y2[i];
         me.minv = 1.0 / p.mass[i]; me.c = p.csound[i]; me.rho = p.rho[i];
-        me.alpha = p.alpha[i]; me.B = p.balsara[i]; me.P = p.pressure[i]; me.u = p.u[i];
+        me.alpha = p.alpha[i]; me.B = p.balsara[i];
+        me.u = Conduction ? p.u[i] : p.u_of(i, g);
+        // P_i: stored for conduction (read at the neighbours too); PESPH's dE/dA needs it
+        // otherwise, Y^gamma as update_thermo computed it.
+        me.P = Conduction ? p.pressure[i] : PE ? std::pow(p.Y[i], g) : 0.0;
         nb.pack<Conduction>(fields, sel.j.data(), sel.n);
         const ForceSums s = pair_terms<K, Conduction, PE>(nb, me, sel.n, sel.dx.data(), sel.dy.data(), sel.dz.data(),
                                                           sel.r2.data(), dcl, alpha_c, cv, ch);
@@ -266,7 +297,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         }
         const double dAdt = dEdA > 0.0 ? s.du / dEdA : 0.0;
         p.dAdt[i] = dAdt;
-        p.dE_dA[i] = p.mass[i] * dEdA;
+        p.dE_dA[i] = float(p.mass[i] * dEdA);
         // Thermal time-step criterion dt <= eta_thermal A/|dA/dt| (physical time) on the rate
         // of this evaluation; it sets the cap of the coming step (hooks may lower it further with
         // limit_timestep; assign_timesteps resets it once used). PESPH: both signs, because E is
@@ -275,8 +306,7 @@ void force_loop(Engine& e, const std::vector<std::int32_t>& groups) {
         // heating step of any length converts exactly; only cooling rates, which could drive A
         // to the floor of the kick, are limited.
         const bool thermal = dAdt < 0.0 || (PE && dAdt > 0.0);
-        p.dt_limit[i] = thermal ? eta_th * A / (std::abs(dAdt) * rate_phys)
-                                : std::numeric_limits<double>::infinity();
+        p.bin_limit[i] = thermal ? e.bin_of_dt(eta_th * A / (std::abs(dAdt) * rate_phys)) : timebin_t(max_bin);
         p.v_sig[i] = s.vsig_max;
         p.min_ngb_bin[i] = timebin_t(std::min(s.min_bin, 127.0));
         p.max_ngb_bin[i] = timebin_t(s.max_bin);
