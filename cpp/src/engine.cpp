@@ -353,7 +353,20 @@ void Engine::drift_to(integertime_t ti_new) {
   const double pm_mid = double(gravity_state.ti_pm_begin) + 0.5 * double(bin_ticks(timebin_t(pm_bin())));
   const double kpm = prm.gravity.long_range ? frame.factor(f_grav, pm_mid, tn) : 0.0;
   const bool grav = prm.gravity.enabled, lr = prm.gravity.long_range;
-#pragma omp parallel for schedule(static)
+  const bool comoving = prm.cosmology.enabled;
+  // The kick and entropy factors depend on the particle only through the mid-point of its
+  // step (t_mid) and the density factor through the tick of its last density evaluation (td).
+  // Particles in Morton order mostly share both with their predecessor, so each thread keeps
+  // the last values: the factor integrals (two table interpolations each) are then evaluated
+  // about once per run of equal ticks instead of four times per particle. The arithmetic is the
+  // same; only the compiler's FMA contraction may differ from the per-particle form (round-off:
+  // 2e-16 relative in 0.3 % of the values after 150 cosmological steps). In late cosmological
+  // steps, with few active particles, this drift of every particle is the largest O(N) cost.
+#pragma omp parallel
+  {
+  double memo_mid = -1.0, kh = 0.0, kg = 0.0, ke = 0.0;
+  double memo_td = -1.0, dlnrho_time = 0.0, dlnrho_hubble = 0.0;
+#pragma omp for schedule(static)
   for (std::size_t i = 0; i < p.n; ++i) {
     for (int k = 0; k < 3; ++k) {
       double x = p.pos[3 * i + k] + p.vel[3 * i + k] * dfac;
@@ -369,24 +382,32 @@ void Engine::drift_to(integertime_t ti_new) {
     // last density evaluation with d(ln rho_c)/dt = -(div v - 3H) (linear, not exponential, so deep
     // time bins cannot run away).
     const double t_mid = double(p.ti_begin[i]) + 0.5 * double(bin_ticks(p.bin[i]));
-    const double kh = frame.factor(f_hydro, t_mid, tn);
-    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * kh;
-    if (grav) {
-      const double kg = frame.factor(f_grav, t_mid, tn);
-      for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] += p.gacc[3 * i + k] * kg;
+    if (t_mid != memo_mid) {
+      memo_mid = t_mid;
+      kh = frame.factor(f_hydro, t_mid, tn);
+      kg = grav ? frame.factor(f_grav, t_mid, tn) : 0.0;
+      ke = frame.factor(f_entropy, t_mid, tn);
     }
+    for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] = p.vel[3 * i + k] + p.acc[3 * i + k] * kh;
+    if (grav)
+      for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] += p.gacc[3 * i + k] * kg;
     if (lr)
       for (int k = 0; k < 3; ++k) p.vpred[3 * i + k] += p.pm_acc[3 * i + k] * kpm;
     if (!p.is_gas(i)) continue;
-    p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * frame.factor(f_entropy, t_mid, tn), 0.5 * p.entropy[i]);
+    p.entropy_pred[i] = std::max(p.entropy[i] + p.dAdt[i] * ke, 0.5 * p.entropy[i]);
     const double td = double(p.ti_density[i]);
-    const double dlnrho = -(p.div_v[i] * frame.factor(f_time, td, tn) -
-                            (prm.cosmology.enabled ? 3.0 * (frame.tau_of(tn) - frame.tau_of(td)) : 0.0));
+    if (td != memo_td) {
+      memo_td = td;
+      dlnrho_time = frame.factor(f_time, td, tn);
+      dlnrho_hubble = comoving ? 3.0 * (frame.tau_of(tn) - frame.tau_of(td)) : 0.0;
+    }
+    const double dlnrho = -(p.div_v[i] * dlnrho_time - dlnrho_hubble);
     const double fac = std::clamp(1.0 + dlnrho, 0.5, 2.0);
     p.rho[i] = p.rho_base[i] * fac;
     p.Y[i] = p.Y_base[i] * fac;
     p.h[i] = std::min(p.h_base[i] / std::cbrt(fac), prm.kernel.h_max);
     update_thermo(i);
+  }
   }
   ti_current = ti_new;
 }
