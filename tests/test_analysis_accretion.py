@@ -28,8 +28,20 @@ def run_dir(tmp_path_factory):
     """Three outputs of one galaxy in an NFW halo; gas IDs 1..: core (always in), A (cloud
     outside, then accreted: 30 hot T_max, 30 cold), C (in, out with a wind, back in),
     D (in, out, back in without a wind)."""
-    rng = np.random.default_rng(7)
     d = tmp_path_factory.mktemp("accr")
+    return d, _write_history(d)
+
+
+@pytest.fixture(scope="module")
+def run_dir_on_the_fly(tmp_path_factory):
+    """The same history with the tracking module's accretion fields (see
+    test_on_the_fly_modes_of_a_constructed_history)."""
+    d = tmp_path_factory.mktemp("accr_otf")
+    return d, _write_history(d, on_the_fly=True)
+
+
+def _write_history(d, on_the_fly=False):
+    rng = np.random.default_rng(7)
     a0 = A_OUT[1]
     m_h = 1e12
     r_vir = (3 * m_h / (4 * np.pi * bryan_norman_delta(OM / a0**3 / (OM / a0**3 + OL)) * rho_crit(a0))) ** (1 / 3)
@@ -61,8 +73,40 @@ def run_dir(tmp_path_factory):
                "sfr": np.where(ism, 0.01, 0.0),
                "extra": {"MaximumTemperature": tmax, "WindLaunchTime": wind,
                          "Metallicity": np.where(ism, 0.02, 0.001)}}
+        if on_the_fly:
+            gas["extra"].update(_on_the_fly_fields(k, n_core, n_a, n_c, n_d))
+            # MaximumTemperature is never reset: every A particle was once hot; the event's
+            # T_max (AccretionMaximumTemperature) keeps 30 of them cold
+            gas["extra"]["MaximumTemperature"][n_core:n_core + n_a] = 1e6
+            st = {"AccretionTime": np.full(600, -1.0), "AccretionCount": np.zeros(600),
+                  "AccretionMaximumTemperature": np.zeros(600), "WindLaunchTime": np.full(600, -1.0),
+                  "InitialMass": np.full(600, 1e7 / 1e10)}     # code mass
+            if k >= 1:   # ten stars formed from gas accreted at a = 0.49 (T_max 1e4 K)
+                st["AccretionTime"][:10], st["AccretionCount"][:10] = 0.49, 1
+                st["AccretionMaximumTemperature"][:10] = 1e4
+                st["InitialMass"][:10] = 2e7 / 1e10
+            stars = {**stars, "extra": st}
         write_cosmo_snapshot(d / f"snapshot_{k:04d}.hdf5", a, box, gas=gas, dm=dm, stars=stars)
-    return d, (n_core, n_a, n_c, n_d)
+    return n_core, n_a, n_c, n_d
+
+
+def _on_the_fly_fields(k, n_core, n_a, n_c, n_d):
+    """Output k of the tracking module's accretion fields: A accreted at a = 0.48 (30 with
+    T_max 1e6 K, 30 with 1e4 K), C (a member at the first find) back at 0.52 after its wind at
+    0.47, D (accreted once at 0.44) back at 0.53 without a wind, five of them twice within the
+    second interval."""
+    n = n_core + n_a + n_c + n_d
+    at, count, atmax = np.full(n, -1.0), np.zeros(n), np.zeros(n)
+    a_, c_, d_ = slice(n_core, n_core + n_a), slice(n_core + n_a, n - n_d), slice(n - n_d, n)
+    at[d_], count[d_], atmax[d_] = 0.44, 1, 2e4
+    if k >= 1:
+        at[a_], count[a_] = 0.48, 1
+        atmax[a_] = np.r_[np.full(30, 1e6), np.full(30, 1e4)]
+    if k >= 2:
+        at[c_], count[c_], atmax[c_] = 0.52, 1, 3e5
+        at[d_], count[d_], atmax[d_] = 0.53, 2, 1e4
+        count[n - n_d:n - n_d + 5] = 3
+    return {"AccretionTime": at, "AccretionCount": count, "AccretionMaximumTemperature": atmax}
 
 
 def test_modes_of_a_constructed_history(run_dir):
@@ -89,6 +133,54 @@ def test_modes_of_a_constructed_history(run_dir):
         s, g, h = seq[1]
         del s.gas.extra["tmax"]
         classify_accretion([seq[0], (s, g, h)])
+
+
+def _sequence(d):
+    seq = []
+    for k in range(3):
+        snap = load_snapshot(d / f"snapshot_{k:04d}.hdf5")
+        haloes = find_haloes(snap, min_members=100)
+        gals = find_galaxies(snap, tau=4.0, haloes=haloes)
+        seq.append((snap, gals, haloes))
+    return seq
+
+
+def test_on_the_fly_modes_of_a_constructed_history(run_dir_on_the_fly):
+    """The engine's accretion fields classify by the event's T_max (not the never-reset
+    MaximumTemperature), count stars at their initial mass, take wind mode from a launch before
+    the accretion, give the rates at each find and count the events an interval hides."""
+    d, (n_core, n_a, n_c, n_d) = run_dir_on_the_fly
+    seq = _sequence(d)
+    res = classify_accretion(seq, T_CUT_H19)
+    m = 2e7
+    assert [r["method"] for r in res] == ["on-the-fly", "on-the-fly"]
+    # A: 30 hot, 30 cold by AccretionMaximumTemperature (MaximumTemperature says all hot); ten
+    # stars formed from gas accreted cold, at their initial mass
+    assert res[0]["mass"] == pytest.approx({"cold": 40 * m, "hot": 30 * m, "wind": 0.0, "other": 0.0})
+    assert res[0]["events"] == 70 and res[0]["repeat_events"] == 0
+    # C back after its wind (though a first accretion, T_max 3e5 K), D re-accreted without one
+    assert res[1]["mass"] == pytest.approx({"cold": 0.0, "hot": 0.0, "wind": n_c * m, "other": n_d * m})
+    assert res[1]["events"] == n_c + n_d and res[1]["repeat_events"] == 5
+    assert res[1]["per_galaxy"].sum() == pytest.approx((n_c + n_d) * m)
+    finds = res[1]["finds"]
+    assert finds["a"] == pytest.approx([0.52, 0.53])
+    assert finds["mass"]["wind"] == pytest.approx([n_c * m, 0.0])
+    assert finds["mass"]["other"] == pytest.approx([0.0, n_d * m])
+    # the first find of the second interval spans the time since the last find of the first
+    from pesph.analysis.accretion import cosmic_time_gyr
+
+    t = cosmic_time_gyr(seq[0][0], np.array([0.49, 0.52, 0.53]))
+    assert finds["dt_gyr"] == pytest.approx(np.diff(t), rel=1e-9)
+    assert finds["rate"]["wind"][0] == pytest.approx(n_c * m / (np.diff(t)[0] * 1e9))
+    # the snapshot method is still there on request, and says so
+    old = classify_accretion(seq, T_CUT_H19, method="snapshots")
+    assert [r["method"] for r in old] == ["snapshots", "snapshots"]
+    assert old[0]["mass"]["hot"] == pytest.approx(60 * m)        # MaximumTemperature, never reset
+    # a snapshot without the fields is named
+    s, g, h = seq[1]
+    del s.gas.extra["accretion_tmax"]
+    with pytest.raises(Exception, match="AccretionMaximumTemperature"):
+        classify_accretion([seq[0], (s, g, h)], method="on-the-fly")
 
 
 def test_analyse_and_figures_commands(run_dir, tmp_path, capsys):

@@ -419,11 +419,12 @@ def fig_accretion(runs, out, t_cut=None):
     plt = _plt()
     fig, (ax, axm) = plt.subplots(1, 2, figsize=(11, 4.2))
     colours = dict(zip(MODES, ("tab:blue", "tab:red", "tab:green", "tab:grey")))
-    data, rows = {}, []
+    data, rows, methods = {}, [], set()
     for k, run in enumerate(runs):
         # a generator: two consecutive outputs in memory at a time (Run keeps a few)
         seq = ((s, g, h) for s, h, g in (run.catalogues(p) for p in run.snapshots))
         res = classify_accretion(seq, t_cut or T_CUT_H19)
+        methods.add(res[0]["method"])
         z = np.array([r["z_mid"] for r in res])
         modes = [m for m in MODES if m != "wind" or res[-1]["has_wind_field"]]
         for m in modes:
@@ -442,7 +443,8 @@ def fig_accretion(runs, out, t_cut=None):
                 axm.plot(by_mass[key]["log_mhalo"], by_mass[key].get(m, []), STYLES[k % 4],
                          marker="o", ms=3, color=colours[m], alpha=1.3 - 0.3 * len(by_mass),
                          label=f"{m}, z = {res[j]['z_end']:.2f} ({run.label})")
-        data[run.label] = {"intervals": [{key: v for key, v in r.items()
+        data[run.label] = {"method": res[0]["method"],
+                           "intervals": [{key: v for key, v in r.items()
                                           if key not in ("per_galaxy", "host_mvir")} for r in res],
                            "by_halo_mass": by_mass}
         rows += [(run.label, r["z_start"], r["z_end"], r["dt_gyr"], *(r["rate"][m] for m in MODES))
@@ -454,7 +456,8 @@ def fig_accretion(runs, out, t_cut=None):
     axm.legend(fontsize=6)
     _finish(plt, fig, ax, out / "accretion.png", "1 + z",
             r"accretion rate [M$_\odot$/yr] (whole box)",
-            "accretion by mode (H19 Figs. 7-8); " + _styles(runs), 8)
+            f"accretion by mode (H19 Figs. 7-8; {' and '.join(sorted(methods))} method); "
+            + _styles(runs), 8)
     return data, ["run", "z_start", "z_end", "dt_gyr", *(f"rate_{m}_msun_yr" for m in MODES)], rows, \
         ["accretion.png"]
 

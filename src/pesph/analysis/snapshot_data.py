@@ -41,6 +41,9 @@ ELEMENT_DATASETS = ("ElementAbundance", "ElementAbundances", "ElementMassFractio
 ELEMENT_NAME_ATTRS = ("Elements", "ElementNames", "element_names")
 WIND_NAMES = ("WindLaunchTime", "WindLaunchScaleFactor", "LastWindLaunchTime")
 TMAX_NAMES = ("MaximumTemperature",)
+#: the on-the-fly accretion fields of the tracking module (pesph.subgrid.tracking), gas and stars
+ACCRETION_NAMES = (("accretion_time", ("AccretionTime",)), ("accretion_count", ("AccretionCount",)),
+                   ("accretion_tmax", ("AccretionMaximumTemperature",)))
 
 
 @dataclass
@@ -280,7 +283,8 @@ def load_snapshot(path: str | os.PathLike, kinds=None, select: dict | None = Non
                     k.extra["hsml"] = read_scaled(grp["SmoothingLength"], L, rows, select=sel)
             if t == 4:
                 for key, names in (("formation_time", ("StellarFormationTime",)),
-                                   ("tmax", TMAX_NAMES), ("oxygen", OXYGEN_NAMES)):
+                                   ("tmax", TMAX_NAMES), ("oxygen", OXYGEN_NAMES),
+                                   ("wind_time", WIND_NAMES), *ACCRETION_NAMES):
                     v = _first(grp, names, sel, rows)
                     if v is not None:
                         k.extra[key] = v
@@ -339,7 +343,8 @@ def _gas_fields(path, grp, k, a, h_scale, ul, um, uv, gamma, mu, sel=None, rows=
     if sfr is not None:
         k.extra["sfr"] = sfr
     for key, names in (("tmax", TMAX_NAMES), ("oxygen", OXYGEN_NAMES),
-                       ("metallicity", METALLICITY_NAMES), ("wind_time", WIND_NAMES)):
+                       ("metallicity", METALLICITY_NAMES), ("wind_time", WIND_NAMES),
+                       *ACCRETION_NAMES):
         v = _first(grp, names, sel, rows)
         if v is not None:
             k.extra[key] = v
