@@ -5,7 +5,9 @@ Two set-ups:
 
 ``--snapshot SNAP --config YAML`` (the real one): the run of YAML (e.g. the ``used_parameters.yml``
 of a cosmological run with ezw winds) started from its snapshot SNAP as initial conditions, inside
-its first step. FoF: the winds module's own call (its linking length, on the engine's tree of the
+its first step. When the run tracks accretion (``Tracking.accretion``, on by default in comoving
+runs with star formation), the tracking module's find of that step (its FoF, which the winds
+share, and its membership pass: one sample each) is reported too. FoF: the winds module's own call (its linking length, on the engine's tree of the
 step), ``--repeat`` times, best of them. Gravity: one evaluation for every particle as the step
 does it for its active ones (``_engine.tree_gravity`` on the engine's positions, with its
 softenings at this epoch, TreePM split, relative opening criterion from the engine's last
@@ -177,14 +179,23 @@ def run_snapshot(snapshot: str, config: str, threads: int, repeat: int) -> dict:
             sim = Simulation(path, os.path.join(tmp, "out"), threads=threads,
                              progress_stream=open(os.devnull, "w"))
             sim.run(max_steps=1)
+            tracking = sim.engine.module_diagnostics().get("tracking", {})
     finally:
         WindsModule.find_galaxies = find
+    if "membership_seconds" in tracking:
+        # the tracking module's accretion find of that step (one sample): the shared FoF it
+        # ran, which the winds then reused, and its membership pass over the particles
+        out.update(tracking_fof_s=tracking["fof_seconds"],
+                   membership_s=tracking["membership_seconds"],
+                   members=int(tracking["last_members"]), fof_finds=int(sim.engine.fof_finds))
     # gravity: the multipoles and the walk (the tree build is shared with the FoF, which walks
     # the engine's tree) plus the PM
     out.update(snapshot=os.path.abspath(snapshot), threads=threads,
                gravity_tree_s=out["moments_s"] + out["walk_s"])
     out["gravity_s"] = out["gravity_tree_s"] + out["pm_s"]
     out["fof_over_gravity"] = out["fof_s"] / out["gravity_s"]
+    if "membership_s" in out:
+        out["membership_over_gravity"] = out["membership_s"] / out["gravity_s"]
     return out
 
 
@@ -211,6 +222,11 @@ def main() -> None:
                   f"{r['fof_over_gravity']:.3f}; {r['n_groups_20']} groups >= 20, largest "
                   f"{r['largest']}; |a - a_engine| / |a_engine| median "
                   f"{r['acc_vs_engine_rel_diff']['median']:.1e}", flush=True)
+            if "membership_s" in r:
+                print(f"    accretion tracking: its FoF {r['tracking_fof_s'] * 1e3:.1f} ms (shared: "
+                      f"{r['fof_finds']} find in the step), membership "
+                      f"{r['membership_s'] * 1e3:.2f} ms ({r['members']} members), ratio to "
+                      f"gravity {r['membership_over_gravity']:.4f}", flush=True)
     for n_side in ([] if args.snapshot else args.n):
         for t in args.threads:
             r = run(n_side, t, args.clustered, args.repeat)

@@ -536,6 +536,7 @@ void Engine::step_finish(StepInfo& info) {
     info.n_woken = limiter_wakeup();
   }
   in_step_ = false;
+  fof_shared_.reset();  // the step's FoF groups (shared_fof) are not valid past it
   if (exchange_) remove_ghosts();  // parallel/ghosts.cpp
   for (auto& m : modules_) {
     Timer t(diag.timers, m->name());

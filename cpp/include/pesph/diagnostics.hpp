@@ -19,6 +19,7 @@ struct StepInfo {
 struct Diagnostics {
   std::map<std::string, double> timers;  ///< cumulative self wall seconds per phase (timings.csv)
   long long wake_force_calls = 0;        ///< force recomputations of woken particles (wake)
+  long long fof_finds = 0;               ///< on-the-fly FoF finds run by Engine::shared_fof
   StepInfo last;                         ///< the last completed step
 };
 

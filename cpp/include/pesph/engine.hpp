@@ -14,6 +14,7 @@
 #include "gravity.hpp"
 #include "params.hpp"
 #include "particles.hpp"
+#include "subgrid/fof.hpp"
 #include "subgrid/module.hpp"
 #include "tree.hpp"
 
@@ -135,6 +136,16 @@ class Engine {
   /// True between step_forces() and step_finish(): modules and Python hooks act on the active
   /// particles only then.
   bool in_step() const { return in_step_; }
+
+  // --- the on-the-fly friends-of-friends of a step (subgrid/fof.cpp) ---
+  /// The FoF groups of every particle at the current positions with linking length `link`,
+  /// computed at most once per step and linking length, so that the modules that need the
+  /// galaxies of a step (tracking's accretion, the winds' galaxy masses) share one find. Only
+  /// inside a step (after the forces); the result is freed when the step ends.
+  const FofResult& shared_fof(double link);
+  /// Whether an on-the-fly galaxy find is due in the current step: the first step always; then
+  /// every `interval` steps when interval > 0, else at every PM step (every step without a PM).
+  bool fof_due(int interval) const;
 
   // --- particle lifecycle (lifecycle.cpp) ---
   // Requests are valid inside a step (after_forces of a C++ module, or the Python step hook) for
@@ -270,6 +281,8 @@ class Engine {
   std::vector<double> mS_;  ///< scratch: m_j A_j^(1/gamma) for one density pass, when xvol is stale (density.cpp)
   bool xvol_free_ = false;  ///< set-up: the density pass may overwrite xvol (density.cpp)
   std::vector<double> dpdt_;  ///< dw/dt of each particle, N x 3; empty when it is p.acc
+  std::unique_ptr<FofResult> fof_shared_;  ///< the step's FoF (shared_fof), freed by step_finish
+  double fof_shared_link_ = 0.0;
 };
 
 }  // namespace pesph

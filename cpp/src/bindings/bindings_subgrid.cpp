@@ -131,7 +131,15 @@ void restore_subgrid_modules(Engine& e, nb::dict state) {
 
 void bind_subgrid(nb::class_<Engine>& cls) {
   cls.def("friends_of_friends",
-          [](const Engine& e, double link) {
+          [](Engine& e, double link, bool shared) {
+            if (shared) {
+              const pesph::FofResult* r;
+              {
+                nb::gil_scoped_release g;
+                r = &e.shared_fof(link);
+              }
+              return nb::make_tuple(to_numpy(r->root), to_numpy(r->group_mass));
+            }
             pesph::FofResult r;
             {
               nb::gil_scoped_release g;
@@ -139,10 +147,17 @@ void bind_subgrid(nb::class_<Engine>& cls) {
             }
             return nb::make_tuple(to_numpy(r.root), to_numpy(r.group_mass));
           },
-          "linking_length"_a,
+          "linking_length"_a, "shared"_a = false,
           "Friends-of-friends groups of all particles at the current positions (inside a step hook, "
           "where the tree holds every particle): (root, group_mass), per particle in engine order "
-          "the smallest index of its group and the group's total mass (subgrid/fof.hpp).");
+          "the smallest index of its group and the group's total mass (subgrid/fof.hpp). "
+          "shared=True: the step's one find for this linking length (Engine::shared_fof), which "
+          "the C++ modules of the step (tracking) may already have run.");
+  cls.def("fof_due", &Engine::fof_due, "interval"_a,
+          "Inside a step: whether an on-the-fly galaxy find is due (the first step; every "
+          "`interval` steps when > 0, else every PM step, or every step without a PM).");
+  cls.def_prop_ro("fof_finds", [](const Engine& e) { return e.diag.fof_finds; },
+                  "On-the-fly FoF finds run through the shared step result so far (diagnostic).");
   cls.def("declare_field",
           [](Engine& e, const std::string& name, const std::string& owner, int dim, bool output,
              std::vector<int> types, double initial) {

@@ -108,3 +108,23 @@ FofResult friends_of_friends(const Engine& e, double link) {
 }
 
 }  // namespace pesph
+
+namespace pesph {
+
+const FofResult& Engine::shared_fof(double link) {
+  if (!in_step_) throw std::logic_error("shared_fof: only valid inside a step (after the forces)");
+  if (!fof_shared_ || fof_shared_link_ != link) {
+    fof_shared_ = std::make_unique<FofResult>(friends_of_friends(*this, link));
+    fof_shared_link_ = link;
+    ++diag.fof_finds;
+  }
+  return *fof_shared_;
+}
+
+bool Engine::fof_due(int interval) const {
+  if (step_count == 0) return true;
+  if (interval > 0) return step_count % interval == 0;
+  return prm.gravity.long_range ? long_range_due() : true;
+}
+
+}  // namespace pesph

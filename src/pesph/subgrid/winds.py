@@ -247,16 +247,15 @@ class WindsModule(SubgridModule):
 
     # ------------------------------------------------------------------ the step
     def fof_due(self, engine) -> bool:
-        step = int(engine.step_count)
-        if step == 0:
-            return True
-        if self.section.fof_interval > 0:
-            return step % self.section.fof_interval == 0
-        return bool(engine.long_range_due) if engine.params.gravity.long_range else True
+        """The first step, then every ``fof_interval`` steps, or every PM step (every step
+        without a PM) when it is 0 (``Engine.fof_due``, the cadence the tracking module's
+        accretion shares)."""
+        return bool(engine.fof_due(self.section.fof_interval))
 
     def find_galaxies(self, engine) -> None:
-        """On-the-fly FoF over all particles (C++, cpp/src/subgrid/fof.cpp) -> GalaxyMass."""
-        _, group_mass = engine.friends_of_friends(self.linking_length)
+        """On-the-fly FoF over all particles (C++, cpp/src/subgrid/fof.cpp) -> GalaxyMass: the
+        step's shared find, which the tracking module's accretion may have run already."""
+        _, group_mass = engine.friends_of_friends(self.linking_length, shared=True)
         engine.field("GalaxyMass")[:] = group_mass
         self.n_fof += 1
 
@@ -336,6 +335,22 @@ def mean_dm_separation(setup: RunSetup) -> float | None:
     return (volume / n_dm) ** (1.0 / 3.0)
 
 
+def fof_linking_length(section: Winds, setup: RunSetup, where: str) -> float:
+    """The on-the-fly FoF linking length (comoving code length): ``linking_length``, or
+    ``linking_b`` times the mean dark-matter separation (H19 §4.1); ``where`` names the key of
+    the one-line error when neither is known."""
+    if section.linking_length > 0:
+        return float(section.linking_length)
+    sep = mean_dm_separation(setup)
+    if sep is None:
+        from pesph.errors import ConfigError
+
+        raise ConfigError(f"{where}: the initial conditions have no dark matter in a periodic "
+                          f"box to derive the FoF linking length from Winds.linking_b; give "
+                          f"Winds.linking_length (code length)")
+    return float(section.linking_b * sep)
+
+
 @register("winds", order=35)
 def _winds_module(config, setup: RunSetup) -> WindsModule | None:
     """The module of runs with ``Winds.model`` other than none (docs/winds.md)."""
@@ -350,13 +365,8 @@ def _winds_module(config, setup: RunSetup) -> WindsModule | None:
         raise ConfigError(f"{config.source}: Winds.model: {section.model} launches winds from "
                           f"star-forming gas: set StarFormation.enabled: true (or model: none)")
     link = section.linking_length
-    if link == 0 and section.model != "constant":
-        sep = mean_dm_separation(setup)
-        if sep is None:
-            raise ConfigError(f"{config.source}: Winds.linking_length: the initial conditions "
-                              f"have no dark matter in a periodic box to derive the FoF linking "
-                              f"length from linking_b; give linking_length (code length)")
-        link = section.linking_b * sep
+    if section.model != "constant":
+        link = fof_linking_length(section, setup, f"{config.source}: Winds.linking_length")
     sf = _star_formation_module(config, setup)
     units = config.Units
     cosmo = config.sections.get("Cosmology")
