@@ -199,3 +199,60 @@ def test_winds_and_tracking_share_one_fof_per_step(tmp_path):
     sf = np.asarray(e.field("StarForming")) > 0
     member = np.asarray(e.field(trk.IN_GALAXY_FIELD)) == 1.0
     assert np.count_nonzero(sf & gas) > 100 and np.all(member[sf & gas])
+
+
+def test_small_cosmological_box_accretes(tmp_path):
+    """2 x 8^3 particles in 2 Mpc/h with sigma_8 = 3 (so that gas collapses by z = 9 at this
+    resolution), cooling and star formation: accretion is on by default (comoving, star
+    formation, dark matter), finds run at the PM steps, and gas is accreted into groups of >= 4
+    gas masses (the resolved threshold of this test; 64 would be an eighth of the box). A first
+    accretion's T_max is the particle's MaximumTemperature when that was reached before it."""
+    import yaml
+
+    import h5py
+    from pesph.cli import main
+    from pesph.driver import Simulation
+
+    assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
+                 "--power-model", "eh98", "--seed", "3", "--sigma-8", "3",
+                 "--output", str(tmp_path / "ics.hdf5")]) in (0, None)
+    params = {"InitialConditions": {"file": "ics.hdf5", "periodic": True},
+              "Hydro": {"preset": "desph"},
+              "TimeIntegration": {"time_end": 0.1},
+              "Gravity": {"enabled": True, "softening_gas": 10.0, "softening_dm": 10.0},
+              "Cosmology": {"enabled": True, "Omega_m": 0.3, "Omega_L": 0.7, "Omega_b": 0.045,
+                            "h": 0.7},
+              "Cooling": {"enabled": True}, "StarFormation": {"enabled": True},
+              "Tracking": {"min_galaxy_gas_masses": 4},
+              "Snapshots": {"redshifts": [9.0]},
+              "Statistics": {"every_n_steps": 10}, "Restarts": {"every_wall_minutes": 0}}
+    (tmp_path / "box.yml").write_text(yaml.safe_dump(params))
+    sim = Simulation(tmp_path / "box.yml", tmp_path / "out", progress_stream=io.StringIO(),
+                     threads=1)
+    assert sim.run()["status"] == "completed"
+    e = sim.engine
+    d = e.module_diagnostics()["tracking"]
+    assert 20 < d["finds"] < e.step_count and d["finds"] == e.fof_finds   # PM steps
+    assert d["accretions"] > 20
+    typ = np.asarray(e.type)
+    keep = (typ == 0) | (typ == 4)
+    f = {name: np.asarray(e.field(name))[keep] for name in ACC_FIELDS
+         + (trk.TMAX_FIELD, trk.TMAX_TIME_FIELD)}
+    at, count = f[trk.ACCRETION_TIME_FIELD], f[trk.ACCRETION_COUNT_FIELD]
+    hit = count > 0
+    assert np.count_nonzero(hit) > 10 and np.all((at > 0) == hit)
+    assert np.all((at[hit] > 0.02) & (at[hit] <= e.time))        # after the start, by the end
+    assert len(np.unique(at[hit])) > 3                           # at several finds
+    # T_max since the last accretion never exceeds the never-reset maximum
+    assert np.all(f[trk.TMAX_SINCE_FIELD] <= f[trk.TMAX_FIELD])
+    assert np.all(f[trk.ACCRETION_TMAX_FIELD] <= f[trk.TMAX_FIELD])
+    first = (count == 1) & (f[trk.TMAX_TIME_FIELD] <= at)
+    assert np.count_nonzero(first) > 5
+    np.testing.assert_array_equal(f[trk.ACCRETION_TMAX_FIELD][first], f[trk.TMAX_FIELD][first])
+    # first accretions carry the heating before them (measured 10^4.4 - 10^5.2 K); a
+    # re-accretion's T_max restarted from 0 at the previous one (0 if star-forming since)
+    assert np.all(f[trk.ACCRETION_TMAX_FIELD][count == 1] > 1e3)
+    assert np.count_nonzero(count >= 2) > 0
+    snap = sorted((tmp_path / "out").glob("snapshot_*.hdf5"))[-1]
+    with h5py.File(snap, "r") as h:
+        assert np.count_nonzero(h["PartType0"][trk.ACCRETION_TIME_FIELD][()] > 0) > 5
