@@ -16,6 +16,34 @@ ACC_FIELDS = (trk.TMAX_SINCE_FIELD, trk.ACCRETION_TIME_FIELD, trk.ACCRETION_COUN
               trk.ACCRETION_TMAX_FIELD, trk.IN_GALAXY_FIELD)
 
 
+def test_accretion_switch_and_its_one_line_errors():
+    from pesph.config import config_from_dict
+    from pesph.errors import ConfigError
+    from pesph.subgrid import RunSetup
+
+    base = {"InitialConditions": {"file": "ic.hdf5"}, "TimeIntegration": {"time_end": 1.0},
+            "Cooling": {"enabled": True, "uvb": "none"}}
+    cosmo = {**base, "TimeIntegration": {"time_begin": 0.02, "time_end": 1.0},
+             "Cosmology": {"enabled": True}, "StarFormation": {"enabled": True}}
+    box = RunSetup(box_size=10000.0, type_counts=(512, 512, 0, 0, 0, 0))
+    gas_only = RunSetup(box_size=10000.0, type_counts=(512, 0, 0, 0, 0, 0))
+    assert trk.accretion_enabled(config_from_dict(cosmo), box)
+    assert not trk.accretion_enabled(config_from_dict(cosmo), gas_only)      # no dark matter
+    assert not trk.accretion_enabled(config_from_dict(base), box)           # not comoving
+    assert not trk.accretion_enabled(config_from_dict({**cosmo, "Tracking": {"accretion": False}}), box)
+    m = trk._tracking_module(config_from_dict(cosmo), box)
+    # the winds' linking length: 0.04 of the mean dark-matter separation (10 Mpc/8)
+    assert m.accretion["link"] == pytest.approx(0.04 * 10000.0 / 8, rel=1e-12)
+    assert m.accretion["min_gas_masses"] == 64 and m.accretion["fof_interval"] == 0
+    # an explicit switch without dark matter needs a linking length
+    on = {**base, "Tracking": {"accretion": True}}
+    with pytest.raises(ConfigError, match="Tracking.accretion: .*Winds.linking_length") as err:
+        trk._tracking_module(config_from_dict(on, source="run.yml"), gas_only)
+    assert "\n" not in str(err.value)
+    m = trk._tracking_module(config_from_dict({**on, "Winds": {"linking_length": 0.1}}), gas_only)
+    assert m.accretion["link"] == 0.1 and trk.tracking_enabled(config_from_dict(on))
+
+
 # ---------------------------------------------------------------------- a constructed case
 def _clump_engine():
     """A 4^3 clump of cold gas (spacing 0.02, one FoF group for link 0.03) in a unit periodic
@@ -256,3 +284,28 @@ def test_small_cosmological_box_accretes(tmp_path):
     snap = sorted((tmp_path / "out").glob("snapshot_*.hdf5"))[-1]
     with h5py.File(snap, "r") as h:
         assert np.count_nonzero(h["PartType0"][trk.ACCRETION_TIME_FIELD][()] > 0) > 5
+
+
+def test_a_restart_without_accretion_continues_without_it():
+    """The C++ module of a restart file keeps its parameters: a tracking module configured for
+    accretion (Tracking.accretion null resolved to on, as for the stored parameters of a run
+    made before accretion tracking) attached to a restored module without it declares no
+    accretion fields and asks for no galaxy finds."""
+    e, _ = _clump_engine()
+    st = e.get_state()
+    st["modules"] = {k: {**m, "params": {p: v for p, v in m["params"].items()
+                                         if p in ("temperature_factor", "gamma", "skip_star_forming")}}
+                     for k, m in st["modules"].items()}
+    st["module_fields"] = {k: f for k, f in st["module_fields"].items()
+                           if f["name"] in (trk.TMAX_FIELD, trk.TMAX_TIME_FIELD)}
+    for name in ACC_FIELDS:
+        st.pop(name, None)
+    old = _engine.Engine.from_state(e.params, st)
+    assert "finds" not in old.module_diagnostics()["tracking"]
+    mod = trk.TrackingModule(0.588, 1e5, 5 / 3, accretion={"link": 0.03, "fof_interval": 0,
+                                                          "min_gas_masses": 4, "nh_factor": 1.0})
+    mod.attach(old)
+    assert mod.accretion is None and {f.name for f in mod.fields} == {trk.TMAX_FIELD, trk.TMAX_TIME_FIELD}
+    assert trk.ACCRETION_TIME_FIELD not in {f["name"] for f in old.field_specs}
+    old.step()
+    assert old.fof_finds == 0

@@ -145,7 +145,7 @@ def _sequence(d):
     return seq
 
 
-def test_on_the_fly_modes_of_a_constructed_history(run_dir_on_the_fly):
+def test_on_the_fly_modes_of_a_constructed_history(run_dir_on_the_fly, tmp_path):
     """The engine's accretion fields classify by the event's T_max (not the never-reset
     MaximumTemperature), count stars at their initial mass, take wind mode from a launch before
     the accretion, give the rates at each find and count the events an interval hides."""
@@ -176,6 +176,11 @@ def test_on_the_fly_modes_of_a_constructed_history(run_dir_on_the_fly):
     old = classify_accretion(seq, T_CUT_H19, method="snapshots")
     assert [r["method"] for r in old] == ["snapshots", "snapshots"]
     assert old[0]["mass"]["hot"] == pytest.approx(60 * m)        # MaximumTemperature, never reset
+    # the figure uses the on-the-fly method and says so
+    _figures(d, tmp_path, ("accretion",))
+    data = json.loads((tmp_path / "accretion" / "accretion.json").read_text())
+    run = data["data"][next(iter(data["data"]))]
+    assert run["method"] == "on-the-fly" and run["intervals"][1]["finds"]["a"] == pytest.approx([0.52, 0.53])
     # a snapshot without the fields is named
     s, g, h = seq[1]
     del s.gas.extra["accretion_tmax"]

@@ -75,6 +75,8 @@ BAD = [
     ({"StarFormation": SF, "Winds": {"model": "ezw", "fof_interval": -1}}, "Winds.fof_interval"),
     ({"StarFormation": SF, "Winds": {"model": "superwind"}}, "Winds.model"),
     ({"Winds": {"model": "ezw"}}, "Winds.model"),
+    ({"Tracking": {"enabled": False, "accretion": True}}, "Tracking.accretion"),
+    ({"Tracking": {"min_galaxy_gas_masses": -1}}, "Tracking.min_galaxy_gas_masses"),
 ]
 
 

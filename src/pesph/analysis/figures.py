@@ -432,6 +432,12 @@ def fig_accretion(runs, out, t_cut=None):
                     label=m if k == 0 else None)
         ax.plot(1 + z, [sum(r["rate"].values()) for r in res], STYLES[k % 4], color="k",
                 label="total" if k == 0 else None)
+        if res[0]["method"] == "on-the-fly":
+            # the rates at every on-the-fly find, thin, behind the interval means
+            a_f = np.concatenate([r["finds"]["a"] for r in res])
+            for m in modes:
+                rate = np.concatenate([r["finds"]["rate"][m] for r in res])
+                ax.plot(1 / a_f, rate, STYLES[k % 4], color=colours[m], lw=0.4, alpha=0.5)
         by_mass = {}
         for zt in (0.0, 1.0, 2.0):
             j = int(np.argmin([abs(r["z_end"] - zt) for r in res]))

@@ -161,9 +161,17 @@ class TrackingModule(SubgridModule):
         return out
 
     def attach(self, engine) -> None:
-        # After a restart the engine has re-created its C++ modules from the restart state.
+        # After a restart the engine has re-created its C++ modules from the restart state,
+        # with their parameters: whether the run tracks accretion is the restart file's choice.
         if self.name not in engine.modules:
             engine.add_module(self.name, self.cpp_params(engine))
+        else:
+            # (a restart file of a version before accretion tracking, whose stored parameters
+            # leave Tracking.accretion null, continues without it)
+            restored = "finds" in engine.module_diagnostics()[self.name]
+            if bool(self.accretion) != restored:
+                self.accretion = {"restored": True} if restored else None
+                self.fields = self._TMAX_FIELDS + (self._ACCRETION_FIELDS if restored else ())
         super().attach(engine)
 
 
