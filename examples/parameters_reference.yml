@@ -183,7 +183,7 @@ Tracking:                     # Thermal-history fields for the accretion analysi
   enabled: null               # record each gas particle's maximum past temperature and when it was reached (MaximumTemperature, MaximumTemperatureTime); null: on when Cooling is enabled
   skip_star_forming: true     # keep the maximum unchanged while a particle is star-forming (Huang et al. 2019 §5.3)
   accretion: null             # on-the-fly galaxy membership and accretion events (AccretionTime, AccretionCount, AccretionMaximumTemperature, InGalaxy; Huang et al. 2019 §5.3) at every FoF galaxy find; null: on in comoving runs with StarFormation and dark matter
-  min_galaxy_gas_masses: 64.0 # smallest gas + stellar mass of an accreting FoF galaxy, in initial mean gas particle masses (Huang et al. 2019 §5.3: M_gal > 64 m_gas) (>= 0)
+  min_galaxy_gas_masses: 64.0 # an accreting FoF galaxy holds more than this gas + stellar mass, in initial mean gas particle masses (Huang et al. 2019 §5.3: M_gal > 64 m_gas) (>= 0)
 
 Enrichment:                   # Chemical enrichment by SNII, SNIa and AGB stars (Oppenheimer & Davé 2008, H19 §4.1).
   enabled: false              # track H, He, C, O, Si, Fe and metals from SNII, SNIa and AGB stars (needs StarFormation)

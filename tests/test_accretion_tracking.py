@@ -143,7 +143,7 @@ def blast(tmp_path_factory):
     d = tmp_path_factory.mktemp("accretion")
     blast_ic(d / "ic.hdf5", n_side=8)
     params = params_file(d, "ic.hdf5", TimeIntegration={"time_end": 0.03, "courant": 0.1},
-                         Tracking={"enabled": True, "accretion": True, "min_galaxy_gas_masses": 4},
+                         Tracking={"enabled": True, "accretion": True, "min_galaxy_gas_masses": 3},
                          Winds={"linking_length": 0.124},
                          LifecycleTest={"enabled": True, "convert_probability": 0.01,
                                         "spawn_probability": 0.03, "spawn_fraction": 0.5})
@@ -232,7 +232,7 @@ def test_winds_and_tracking_share_one_fof_per_step(tmp_path):
 def test_small_cosmological_box_accretes(tmp_path):
     """2 x 8^3 particles in 2 Mpc/h with sigma_8 = 3 (so that gas collapses by z = 9 at this
     resolution), cooling and star formation: accretion is on by default (comoving, star
-    formation, dark matter), finds run at the PM steps, and gas is accreted into groups of >= 4
+    formation, dark matter), finds run at the PM steps, and gas is accreted into groups of > 4
     gas masses (the resolved threshold of this test; 64 would be an eighth of the box). A first
     accretion's T_max is the particle's MaximumTemperature when that was reached before it."""
     import yaml

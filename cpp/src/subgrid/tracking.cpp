@@ -26,7 +26,7 @@
 // the first step, then every PM step or every `fof_interval` steps, the cadence of the winds'
 // galaxy masses, whose find it shares through Engine::shared_fof) a gas particle is a galaxy
 // member when its friends-of-friends group (every particle type, linking length `link`,
-// comoving) holds at least `min_mass` of gas and stars (code mass; H19's resolved galaxies,
+// comoving) holds more than `min_mass` of gas and stars (code mass; H19's resolved galaxies,
 // M_gal > 64 m_gas) and the particle is star-forming or cold and dense (n_H > `galaxy_nh`
 // cm^-3 physical and T < `galaxy_temperature` K: the galaxy gas of the SKID groups the
 // analysis finds, Kereš et al. 2005 §2.3). A member that was not one at the previous find is
@@ -177,7 +177,7 @@ class Tracking final : public SubgridModule {
 #pragma omp parallel for schedule(static) reduction(+ : members, accreted, mass)
     for (long long i = 0; i < (long long)n; ++i) {
       if (!p.is_gas(i)) continue;
-      bool member = baryons[groups.root[i]] >= min_mass_;
+      bool member = baryons[groups.root[i]] > min_mass_;
       if (member && !(flag && flag[i] != 0.0)) {
         const double rho_phys = p.rho[i] * inv_a3;
         const double T = factor_ * p.entropy_pred[i] * std::pow(rho_phys, gm1);

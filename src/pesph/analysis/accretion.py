@@ -4,7 +4,7 @@ al. 2010) from a run's outputs, by one of two methods; every result says which i
 
 **On-the-fly** (``method="on-the-fly"``, the default when the snapshots carry the tracking
 module's accretion fields, :mod:`pesph.subgrid.tracking`): the engine found the galaxies at
-every PM step (FoF groups of at least 64 initial gas masses of gas and stars, members
+every PM step (FoF groups of more than 64 initial gas masses of gas and stars, members
 star-forming or cold and dense) and recorded per particle the time of its last accretion
 (``AccretionTime``), the number of its accretions (``AccretionCount``) and H19's T_max of that
 event (``AccretionMaximumTemperature``: the largest temperature since the previous accretion,

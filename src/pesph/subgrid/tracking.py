@@ -29,7 +29,7 @@ leaves the star-forming region". The C++ module does this at each on-the-fly gal
 find in the same step the two share one friends-of-friends, ``Engine.shared_fof``): a gas
 particle is a galaxy member when its FoF group (all particle types, linking length
 ``Winds.linking_b`` = 0.04 of the mean dark-matter separation, H19 §4.1, as the winds derive
-it) holds at least ``min_galaxy_gas_masses`` initial mean gas particle masses of gas and stars,
+it) holds more than ``min_galaxy_gas_masses`` initial mean gas particle masses of gas and stars,
 and the particle is star-forming or cold and dense (n_H > 0.13 cm^-3 physical, T < 3e4 K at the
 kernel density: the galaxy gas of the SKID groups of :mod:`pesph.analysis.galaxies`,
 :data:`pesph.analysis.phases.NH_GALAXY`, :data:`~pesph.analysis.phases.T_GALAXY`). Fields, gas
@@ -89,9 +89,9 @@ class Tracking:
                                          "AccretionMaximumTemperature, InGalaxy; Huang et al. "
                                          "2019 §5.3) at every FoF galaxy find; null: on in "
                                          "comoving runs with StarFormation and dark matter")
-    min_galaxy_gas_masses: float = param(64.0, "smallest gas + stellar mass of an accreting FoF "
-                                               "galaxy, in initial mean gas particle masses "
-                                               "(Huang et al. 2019 §5.3: M_gal > 64 m_gas)",
+    min_galaxy_gas_masses: float = param(64.0, "an accreting FoF galaxy holds more than this gas "
+                                               "+ stellar mass, in initial mean gas particle "
+                                               "masses (Huang et al. 2019 §5.3: M_gal > 64 m_gas)",
                                          ge=0)
 
     def _check(self):
