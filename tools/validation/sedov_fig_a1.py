@@ -111,26 +111,16 @@ def cmd_figure(a) -> int:
 
     summary = {}
     fig, axes = plt.subplots(3, 2, figsize=(9, 10), sharex=True, sharey=True)
-    for variant in VARIANTS:
-        d = os.path.join(a.runs, variant)
-        mpath = os.path.join(d, "metrics.json")
-        if not os.path.exists(mpath):
-            continue
-        with open(mpath) as fh:
-            m = json.load(fh)
-        summary[variant] = {
-            "title": TITLES[variant], "n_particles": m["n_particles"], "steps": m["steps"],
-            "wall_seconds": m["wall_seconds"], "threads": m.get("threads"),
-            "scheme_detail": m.get("scheme_detail"),
-            "by_time": [{"time": s["time"], **{k: s[k]["error"] for k in
-                                               ("shock_radius", "shock_front_radius", "energy")},
-                         "peak_density": s["peak_density"]["value"],
-                         "l1_density": s["l1_density"]["value"]}
-                        for s in m.get("snapshots", [])],
-        }
-        if variant not in PANELS:
-            continue
-        ax = axes.flat[PANELS.index(variant)]
+    extras = [v for v in VARIANTS if v not in PANELS
+              and os.path.exists(os.path.join(a.runs, v, "metrics.json"))]
+    fig_x, axes_x = (plt.subplots(1, len(extras), figsize=(4.5 * len(extras), 3.8), sharey=True,
+                                  squeeze=False) if extras else (None, None))
+    step = 1
+
+    def draw(ax, variant, d, m):
+        """Overdensity of (a sample of) every particle at the last output and the similarity
+        solution (Sedov 1959, pesph.problems.sedov.reference)."""
+        nonlocal step
         snaps = sorted(p for p in os.listdir(d) if p.startswith("sedov_") and p.endswith(".hdf5"))
         snap = read_snapshot(os.path.join(d, snaps[-1]))
         params = m["ic_params"]
@@ -148,8 +138,31 @@ def cmd_figure(a) -> int:
             ax.text(0.03, 0.95, f"dE/E {last['energy']:+.2%}\n"
                     f"front {last['shock_front_radius']:+.1%}, peak {last['shock_radius']:+.1%}",
                     transform=ax.transAxes, va="top", fontsize=8)
-    for ax in axes[-1]:
         ax.set_xlabel("r [kpc]")
+
+    for variant in VARIANTS:
+        d = os.path.join(a.runs, variant)
+        mpath = os.path.join(d, "metrics.json")
+        if not os.path.exists(mpath):
+            continue
+        with open(mpath) as fh:
+            m = json.load(fh)
+        summary[variant] = {
+            "title": TITLES[variant], "n_particles": m["n_particles"], "steps": m["steps"],
+            "wall_seconds": m["wall_seconds"], "threads": m.get("threads"),
+            "scheme_detail": m.get("scheme_detail"),
+            "by_time": [{"time": s["time"], **{k: s[k]["error"] for k in
+                                               ("shock_radius", "shock_front_radius", "energy")},
+                         "peak_density": s["peak_density"]["value"],
+                         "l1_density": s["l1_density"]["value"]}
+                        for s in m.get("snapshots", [])],
+        }
+        if variant in PANELS:
+            draw(axes.flat[PANELS.index(variant)], variant, d, m)
+        else:
+            draw(axes_x[0, extras.index(variant)], variant, d, m)
+    for ax in axes[:-1].flat:
+        ax.set_xlabel("")
     for ax in axes[:, 0]:
         ax.set_ylabel(r"$\rho / \rho_0$")
     axes[0, 0].set_xlim(0, 2.6)
@@ -160,6 +173,13 @@ def cmd_figure(a) -> int:
     os.makedirs(a.out, exist_ok=True)
     png = os.path.join(a.out, "sedov_fig_a1.png")
     fig.savefig(png, dpi=110)
+    if extras:
+        axes_x[0, 0].set_ylabel(r"$\rho / \rho_0$")
+        axes_x[0, 0].set_xlim(0, 2.6)
+        axes_x[0, 0].set_ylim(0, 4.5)
+        fig_x.suptitle("Sedov-Taylor at 50 Myr, variants outside Fig. A1", fontsize=10)
+        fig_x.tight_layout()
+        fig_x.savefig(os.path.join(a.out, "sedov_fig_a1_extra.png"), dpi=110)
     with open(os.path.join(a.out, "sedov_fig_a1.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     print(f"wrote {png} and sedov_fig_a1.json ({len(summary)} variants)")
