@@ -554,3 +554,25 @@ def test_comoving_box_forms_stars_that_enrich(tmp_path, sh03):
     X = np.stack([np.asarray(e.field(f_)) for f_ in ABUNDANCE_FIELDS], axis=1)
     assert X[:, [0, 1, 6]].sum(axis=1) == pytest.approx(1.0, rel=1e-12)
     assert np.sum(m * X[:, 6]) / m.sum() > Z0 + 1e-3
+
+
+def test_box_sfr_history_integrates_to_the_stellar_mass_formed(box_run):
+    """The star-formation history of ``statistics.csv`` (the box's SFR density times its volume,
+    what Huang et al. 2019 Fig. C1 plots) integrated over the run equals the stellar mass formed
+    net of recycling (SH03 eq. 1): the model's expected mass to the linearisation of
+    1 - exp(-s dt), and the stochastic mass of the star particles within 4 sigma."""
+    import csv
+
+    d, params, sim, rho_cgs = box_run
+    sf = _module(sim, "star_formation")
+    with open(d / "full" / "statistics.csv") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["time"]) for r in rows])
+    sfr = np.array([float(r["sfr_msun_per_yr"]) for r in rows]) / sf.sfr_to_msun_yr  # code
+    # every gas particle is active at every step of this box, so row k's SFR (of the step that
+    # ended at t_k) holds over (t_{k-1}, t_k]
+    integral = float(np.sum(sfr[1:] * np.diff(t)))
+    assert sf.mass_formed > 0 and integral > 0
+    assert integral == pytest.approx(sf.mass_expected, rel=2e-3)   # measured 3.4e-4
+    assert abs(integral - sf.mass_formed) < 4.0 * np.sqrt(sf.var_expected) + 2e-3 * integral
+    assert float(rows[-1]["stellar_mass_formed"]) == pytest.approx(sf.mass_formed, rel=1e-15)
