@@ -496,6 +496,19 @@ def resolution_text(res: float) -> str:
 _SOD_LABELS = {"rho": r"$\rho$", "v": r"$v_x$", "P": "P"}
 
 
+def kh_resolved_rates(runs: Mapping[str, Mapping]) -> dict[str, float]:
+    """{kernel: linear growth rate of the kernel-smoothed interface} of KH runs whose metrics
+    carry ``growth_rate_resolved`` (one line per kernel in the amplitude figure)."""
+    out = {}
+    for r in runs.values():
+        ref = (r.get("series", {}).get("growth_rate_resolved") or {}).get("reference")
+        kernel = str(r.get("scheme_detail", "")).split(",")[1].strip() if "," in str(
+            r.get("scheme_detail", "")) else "kernel"
+        if ref is not None and np.isfinite(ref):
+            out.setdefault(kernel, float(ref))
+    return out
+
+
 def compare_figures(name: str, snaps: Mapping[str, Sequence[Mapping]], params: Mapping, box,
                     output: Path, runs: Mapping[str, Mapping]) -> list[str]:
     """Side-by-side figures of :func:`compare` (layouts of Huang et al. 2019's Fig. 1, Figs. 2-3
@@ -543,7 +556,8 @@ def compare_figures(name: str, snaps: Mapping[str, Sequence[Mapping]], params: M
         prob.plot_series([runs[s]["series"]["time"] for s in schemes],
                          [runs[s]["series"]["mode_amplitude"] for s in schemes], params,
                          output / "compare_kh_mode_amplitude.png", labels=schemes,
-                         title=f"Kelvin-Helmholtz, {where}: seeded-mode amplitude")
+                         title=f"Kelvin-Helmholtz, {where}: seeded-mode amplitude",
+                         resolved=kh_resolved_rates(runs))
         made.append("compare_kh_mode_amplitude.png")
     elif key == "blob":
         from pesph.problems.common import deposit_2d, default_h

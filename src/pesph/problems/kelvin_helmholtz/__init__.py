@@ -340,8 +340,11 @@ def plot(snap: Mapping, params: Mapping, path, box=(256.0, 256.0, 8.0), n_pix: i
     save_figure(fig, path)
 
 
-def plot_series(times, amplitudes, params: Mapping, path, labels=None, title: str | None = None):
-    """Mode amplitude vs time (one or several runs) against linear theory."""
+def plot_series(times, amplitudes, params: Mapping, path, labels=None, title: str | None = None,
+                resolved: Mapping[str, float] | None = None):
+    """Mode amplitude vs time (one or several runs) against linear theory: the vortex sheet
+    (Chandrasekhar 1961 §101) and, with ``resolved`` ({kernel name: rate}), the linear rate of the
+    kernel-smoothed interface (:func:`resolved_growth_rate`) as dotted lines."""
     fig, ax = new_figure(figsize=(6, 4))
     runs = [amplitudes] if np.ndim(amplitudes[0]) == 0 else amplitudes
     time_runs = [times] * len(runs) if np.ndim(times[0]) == 0 else times
@@ -360,11 +363,17 @@ def plot_series(times, amplitudes, params: Mapping, path, labels=None, title: st
     lin = linear_amplitude(t0 * params["tau_KH"], runs[0][0], params)
     keep = lin <= 10 * hi
     ax.semilogy(t0[keep], lin[keep], "k--", label=r"linear theory $A_0 e^{\sigma t}$")
+    for name, rate in (resolved or {}).items():
+        lin_r = runs[0][0] * np.exp(rate * t0 * params["tau_KH"])
+        keep = lin_r <= 10 * hi
+        ax.semilogy(t0[keep], lin_r[keep], ":", color="grey",
+                    label=rf"smoothed interface ({name}): $\sigma$ = {rate / params['growth_rate']:.2f}"
+                          r" $\sigma_{\rm sheet}$")
     ax.set_ylim(0.5 * lo, 10 * hi)
     ax.set_xlim(0, t_max * 1.02 if t_max > 0 else 1)
     ax.set_xlabel(r"$t / \tau_{KH}$")
     ax.set_ylabel("mode amplitude [km/s]")
     ax.set_title(title or "Kelvin-Helmholtz: amplitude of the seeded mode", fontsize=10)
     ax.grid(alpha=0.3, which="major")
-    ax.legend()
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, path)
