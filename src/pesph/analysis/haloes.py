@@ -29,6 +29,7 @@ Overlapping spheres that survive step 4 both count the particles they share.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,34 +148,88 @@ def find_haloes(snap, b: float = 0.2, min_members: int = 32, centre: str = "auto
     T = snap.gas.extra.get("T", np.zeros(0))
     sfr_gas = snap.gas.extra.get("sfr", np.zeros(n_gas))
     vel = np.concatenate([k.vel for k in (snap.gas, snap.dm, snap.stars)])
+    view = _Matter(pos, mass, code, vel, T, sfr_gas, gas_phase)
+
+    def gather(c, r):
+        return view, np.asarray(tree.query_ball_point(np.mod(c, box), r), dtype=np.int64)
+
     seeds = []
     for g, members in enumerate(cat.members):
         if centre == "potential":
             c = dm.pos[members[np.argmin(pot_dm[members])]]
         else:
             c = dm.pos[members[np.argmax(rho_dm[members])]]
-        r = 2.0 * (3.0 * cat.mass[g] / (4.0 * np.pi * thr)) ** (1.0 / 3.0)
-        while True:
-            idx = np.asarray(tree.query_ball_point(np.mod(c, box), r), dtype=np.int64)
-            d = np.linalg.norm(periodic_offset(pos[idx], c, box), axis=1)
-            o = np.argsort(d, kind="stable")
-            idx, d = idx[o], d[o]
-            cum = np.cumsum(mass[idx])
-            with np.errstate(divide="ignore"):
-                enc = cum / (4.0 / 3.0 * np.pi * np.maximum(d, 1e-300) ** 3)
-            below = np.flatnonzero(enc < thr)
-            if len(below) or r > 0.5 * box:
-                break
-            r *= 2.0
-        if not len(below) or below[0] == 0:
-            continue  # no overdense sphere (or it ends inside the centre particle)
-        k = below[0]
-        m_vir = cum[k - 1]
-        r_vir = min(max((3.0 * m_vir / (4.0 * np.pi * thr)) ** (1.0 / 3.0), d[k - 1]), d[k])
-        seeds.append((m_vir, r_vir, c, idx[:k], cat.mass[g]))
+        seed = _sphere(c, cat.mass[g], thr, box, snap.a, gather)
+        if seed is None:
+            continue
+        seeds.append(seed)
         if progress is not None:
             progress(g + 1, len(cat))
-    seeds.sort(key=lambda s: -s[0])
+    return _halo_catalogue(seeds, box, snap, delta, {"centre": centre, "b": b,
+                                                      "min_members": min_members,
+                                                      "n_fof_groups": len(cat)})
+
+
+@dataclass
+class _Matter:
+    """Arrays the SO spheres read: every particle's position, mass, kind code (0 gas, 1 dark
+    matter, 4 stars) and velocity, and, indexed by the same index (gas first), the gas
+    temperature, SFR and phase code."""
+
+    pos: np.ndarray
+    mass: np.ndarray
+    code: np.ndarray
+    vel: np.ndarray
+    T: np.ndarray
+    sfr: np.ndarray
+    phase: np.ndarray
+
+
+def _sphere(c, m_fof, thr, box, a, gather):
+    """The SO sphere around centre ``c`` (step 3 of the module docstring) and its content, from
+    ``gather(c, r) -> (matter, indices within r)``, which may return None when it cannot hold
+    the sphere of radius r. Returns (M_vir, R_vir comoving, c, content, M_FoF), None without an
+    overdense sphere, or ("retry", r) when ``gather`` could not answer."""
+    r = 2.0 * (3.0 * m_fof / (4.0 * np.pi * thr)) ** (1.0 / 3.0)
+    while True:
+        got = gather(c, r)
+        if got is None:
+            return ("retry", r)
+        view, idx = got
+        d = np.linalg.norm(periodic_offset(view.pos[idx], c, box), axis=1)
+        o = np.argsort(d, kind="stable")
+        idx, d = idx[o], d[o]
+        cum = np.cumsum(view.mass[idx])
+        with np.errstate(divide="ignore"):
+            enc = cum / (4.0 / 3.0 * np.pi * np.maximum(d, 1e-300) ** 3)
+        below = np.flatnonzero(enc < thr)
+        if len(below) or r > 0.5 * box:
+            break
+        r *= 2.0
+    if not len(below) or below[0] == 0:
+        return None  # no overdense sphere (or it ends inside the centre particle)
+    k = below[0]
+    m_vir = cum[k - 1]
+    r_vir = min(max((3.0 * m_vir / (4.0 * np.pi * thr)) ** (1.0 / 3.0), d[k - 1]), d[k])
+    idx = idx[:k]
+    mass = view.mass
+    kind = view.code[idx]
+    g = idx[kind == 0]
+    out = {"vel": np.average(view.vel[idx], axis=0, weights=mass[idx]),
+           "m_dm": mass[idx[kind == 1]].sum(), "m_star": mass[idx[kind == 4]].sum(),
+           "m_gas": mass[g].sum(), "m_hot": 0.0, "sfr": 0.0,
+           "phases": np.zeros(len(PHASE_NAMES[:4]))}
+    if len(g):
+        out["m_hot"] = mass[g][view.T[g] > T_HOT_HALO].sum()
+        out["sfr"] = view.sfr[g].sum()
+        for pc in range(len(PHASE_NAMES[:4])):
+            out["phases"][pc] = mass[g][view.phase[g] == pc].sum()
+    return (m_vir, r_vir, c, out, m_fof)
+
+
+def _halo_catalogue(seeds, box, bg, delta, attrs) -> HaloCatalogue:
+    """Steps 4-5: the seeds by decreasing M_vir, those inside a bigger one's R_vir dropped."""
+    seeds = sorted(seeds, key=lambda s: -s[0])
     kept = []
     for s in seeds:
         if any(np.linalg.norm(periodic_offset(s[2], t[2], box)) < t[1] for t in kept):
@@ -185,23 +240,187 @@ def find_haloes(snap, b: float = 0.2, min_members: int = 32, centre: str = "auto
     phases = {name: np.zeros(n) for name in PHASE_NAMES[:4]}
     centres = np.zeros((n, 3))
     vels = np.zeros((n, 3))
-    for i, (m_vir, r_vir, c, idx, m_fof) in enumerate(kept):
+    for i, (m_vir, r_vir, c, content, m_fof) in enumerate(kept):
         centres[i] = np.mod(c, box)
-        vels[i] = np.average(vel[idx], axis=0, weights=mass[idx])
-        kind = code[idx]
-        g = idx[kind == 0]
-        out["m_vir"][i], out["r_vir"][i], out["fof"][i] = m_vir, r_vir * snap.a, m_fof
-        out["m_dm"][i] = mass[idx[kind == 1]].sum()
-        out["m_star"][i] = mass[idx[kind == 4]].sum()
-        out["m_gas"][i] = mass[g].sum()
-        if len(g):
-            out["m_hot"][i] = mass[g][T[g] > T_HOT_HALO].sum()
-            out["sfr"][i] = sfr_gas[g].sum()
-            for pc, name in enumerate(PHASE_NAMES[:4]):
-                phases[name][i] = mass[g][gas_phase[g] == pc].sum()
+        vels[i] = content["vel"]
+        out["m_vir"][i], out["r_vir"][i], out["fof"][i] = m_vir, r_vir * bg.a, m_fof
+        for key in ("m_dm", "m_star", "m_gas", "m_hot", "sfr"):
+            out[key][i] = content[key]
+        for pc, name in enumerate(PHASE_NAMES[:4]):
+            phases[name][i] = content["phases"][pc]
     return HaloCatalogue(centres, vels, out["m_vir"], out["r_vir"], out["m_dm"], out["m_gas"],
                          out["m_star"], phases, out["m_hot"], out["sfr"], out["fof"],
-                         attrs={"centre": centre, "Delta_c": delta, "b": b,
-                                "min_members": min_members, "redshift": snap.z,
-                                "scale_factor": snap.a, "n_fof_groups": len(cat),
-                                "rho_crit_msun_kpc3": snap.rho_crit()})
+                         attrs={"centre": attrs["centre"], "Delta_c": delta, "b": attrs["b"],
+                                "min_members": attrs["min_members"], "redshift": bg.z,
+                                "scale_factor": bg.a, "n_fof_groups": attrs["n_fof_groups"],
+                                "rho_crit_msun_kpc3": bg.rho_crit(), **attrs.get("more", {})})
+
+
+#: bytes per particle of the in-memory halo finder (the snapshot's arrays of every kind, the
+#: FoF pairs, the trees; measured on the 2x32^3 boxes tiled 2^3, docs/analysis.md)
+IN_MEMORY_BYTES = 420
+#: bytes per particle of one FoF tile (record, FoF pairs, tree) and of one SO tile
+FOF_TILE_BYTES = 260
+SO_TILE_BYTES = 260
+
+
+def find_haloes_file(path, b: float = 0.2, min_members: int = 32, centre: str = "auto",
+                     max_memory_mb: float | None = None, scratch_dir: str | None = None,
+                     tiles: int | None = None) -> HaloCatalogue:
+    """:func:`find_haloes` of snapshot file ``path`` within ``max_memory_mb`` MiB: in memory when
+    the snapshot fits (the same catalogue as ``find_haloes(load_snapshot(path))``), otherwise on
+    spatial tiles (:mod:`pesph.analysis.tiles`): the FoF groups on tiles with a buffer of the
+    linking length (4 linking lengths for the ``densest`` centre's neighbour search), the SO
+    spheres of the centres of each tile with a buffer of the largest first search radius (a
+    sphere that grows beyond it is gathered by a pass over all tiles). The same haloes as in
+    memory, to round-off. Temporary tile files go to ``scratch_dir`` (default: the system's
+    temporary directory) and are removed. ``tiles`` forces n^3 tiles (tests)."""
+    from pesph.analysis.snapshot_data import load_snapshot, open_hdf5, read_header
+    from pesph.analysis import tiles as T
+
+    path = str(path)
+    hd = read_header(path)
+    n_all = sum(hd.counts.values())
+    n_dm = hd.counts["dm"]
+    if n_dm == 0:
+        raise ValueError(f"{path}: no dark matter (PartType1) to seed haloes")
+    if tiles is None and n_all * IN_MEMORY_BYTES <= T.memory_bytes(max_memory_mb):
+        return find_haloes(load_snapshot(path, max_memory_mb=max_memory_mb), b=b,
+                           min_members=min_members, centre=centre)
+    with open_hdf5(path, "snapshot") as f:
+        have_pot = "Potential" in f["PartType1"]
+    if centre == "auto":
+        centre = "potential" if have_pot else "densest"
+    if centre == "potential" and not have_pot:
+        raise ValueError(f"{path}: centre 'potential' needs the PartType1 Potential "
+                         "dataset (runs with Gravity: {output_accelerations: true})")
+    box = hd.box
+    kinds = [k for k in ("gas", "dm", "stars") if hd.counts[k]]
+    hists = T.position_histograms(path, hd, kinds, max_memory_mb, f"tile counts of {path}")
+    link = b * (box**3 / n_dm) ** (1.0 / 3.0)
+    k_ngb = max(2, min(N_DENSITY_NGB, n_dm))
+    buffer = link if centre == "potential" else 4.0 * link
+
+    def grid_for(hist, buf, per, what):
+        if tiles is not None:
+            return T.TileGrid(box, int(tiles), buf)
+        return T.choose_tiles(hist, box, buf, per, max_memory_mb, what)
+
+    delta = bryan_norman_delta(hd.omega_m_z(), flat=abs(1 - hd.Omega_m - hd.Omega_L) < 1e-6)
+    thr = delta * hd.rho_crit() * hd.a**3
+    with T.scratch(scratch_dir) as tmp:
+        # 1. FoF of the dark matter on tiles; centres: lowest potential or densest member
+        grid = grid_for(hists["dm"], buffer, FOF_TILE_BYTES, f"the FoF of {path}")
+        fields = [("mass", np.float64)] + ([("pot", np.float64)] if centre == "potential" else [])
+        spill = T.Spill(os.path.join(tmp), T.record_dtype(fields), "dm")
+
+        def dm_records():
+            for a, s in T.snapshot_chunks(path, "dm", n_dm, max_memory_mb):
+                rec = np.zeros(len(s.dm), dtype=spill.dtype)
+                rec["row"] = np.arange(a, a + len(s.dm))
+                rec["pos"], rec["mass"] = s.dm.pos, s.dm.mass
+                if centre == "potential":
+                    rec["pot"] = s.dm.extra["potential"]
+                yield rec
+
+        T.bin_records(grid, spill, dm_records(), T.Progress(f"dark matter of {path} to "
+                                                             f"{grid.count} tiles", n_dm))
+        if centre == "potential":
+            def score(tile, rec, cand):
+                return -rec["pot"][cand], np.ones(len(cand), dtype=bool)
+        else:
+            score = T.DensestScore(grid, spill, k_ngb)
+        groups = T.tiled_fof(grid, spill, link, min_members, score=score,
+                             what=f"FoF of {path}")
+        del spill
+        for name in os.listdir(tmp):
+            os.remove(os.path.join(tmp, name))
+        cat = groups.catalogue
+        attrs = {"centre": centre, "b": b, "min_members": min_members, "n_fof_groups": len(cat),
+                 "more": {"tiles_fof": grid.n}}
+        if not len(cat):
+            return _halo_catalogue([], box, hd, delta, attrs)
+        # 2. SO spheres around the centres, tile by tile
+        r0 = 2.0 * (3.0 * cat.mass / (4.0 * np.pi * thr)) ** (1.0 / 3.0)
+        sgrid = grid_for(sum(hists.values()), float(r0.max()), SO_TILE_BYTES,
+                         f"the SO haloes of {path}")
+        attrs["more"]["tiles_so"] = sgrid.n
+        seeds = _so_on_tiles(path, hd, kinds, sgrid, groups.centre_pos, cat.mass, thr,
+                             max_memory_mb, tmp)
+    return _halo_catalogue(seeds, box, hd, delta, attrs)
+
+
+_SO_FIELDS = [("mass", np.float64), ("vel", np.float64, 3), ("code", np.int8),
+              ("T", np.float64), ("sfr", np.float64), ("phase", np.int8)]
+
+
+def _so_on_tiles(path, hd, kinds, grid, centres, m_fof, thr, max_memory_mb, tmp):
+    """Seeds (as :func:`_sphere` returns them, in group order) of the SO spheres around
+    ``centres``, each gathered from the tile holding its centre."""
+    from pesph.analysis import tiles as T
+
+    box = grid.box
+    spill = T.Spill(tmp, T.record_dtype(_SO_FIELDS), "all")
+    offset = {"gas": 0, "dm": hd.counts["gas"], "stars": hd.counts["gas"] + hd.counts["dm"]}
+    codes = {"gas": 0, "dm": 1, "stars": 4}
+
+    def records():
+        for kind in kinds:
+            for a, s in T.snapshot_chunks(path, kind, hd.counts[kind], max_memory_mb):
+                k = getattr(s, kind)
+                rec = np.zeros(len(k), dtype=spill.dtype)
+                rec["row"] = offset[kind] + np.arange(a, a + len(k))
+                rec["pos"], rec["mass"], rec["vel"], rec["code"] = k.pos, k.mass, k.vel, codes[kind]
+                if kind == "gas":
+                    rec["T"] = k.extra.get("T", 0.0)
+                    rec["sfr"] = k.extra.get("sfr", 0.0)
+                    rec["phase"] = gas_phases(s)
+                yield rec
+
+    n_all = sum(hd.counts[k] for k in kinds)
+    T.bin_records(grid, spill, records(), T.Progress(f"particles of {path} to {grid.count} "
+                                                     f"tiles", n_all))
+    where = grid.flat(grid.own(T.wrap(centres, box)))
+    seeds, retry = [], []
+    bar = T.Progress(f"SO haloes of {path}", len(centres))
+    done = 0
+    for t in np.unique(where):
+        rec = spill.read(t)
+        rec = rec[np.argsort(rec["row"], kind="stable")]
+        view = _Matter(rec["pos"], rec["mass"], rec["code"], rec["vel"], rec["T"], rec["sfr"],
+                       rec["phase"])
+        tree = cKDTree(T.wrap(rec["pos"], box), boxsize=box)
+
+        def gather(c, r):
+            if not grid.contains(T.wrap(c[None], box), r, t)[0]:
+                return None
+            idx = np.sort(np.asarray(tree.query_ball_point(np.mod(c, box), r), dtype=np.int64))
+            return view, idx
+
+        for g in np.flatnonzero(where == t):
+            seed = _sphere(centres[g], m_fof[g], thr, box, hd.a, gather)
+            if seed is not None and seed[0] == "retry":
+                retry.append(g)
+            elif seed is not None:
+                seeds.append((g, seed))
+            done += 1
+            bar.update(done)
+    bar.close()
+    for g in retry:          # spheres larger than the buffer: every tile's own particles
+        def gather_all(c, r):
+            parts = []
+            for t in range(grid.count):
+                rec = spill.read(t)
+                rec = rec[(rec["flags"] & T.OWN) > 0]
+                d = np.linalg.norm(periodic_offset(rec["pos"], c, box), axis=1)
+                parts.append(rec[d <= r])
+            rec = np.concatenate(parts)
+            rec = rec[np.argsort(rec["row"], kind="stable")]
+            return _Matter(rec["pos"], rec["mass"], rec["code"], rec["vel"], rec["T"],
+                           rec["sfr"], rec["phase"]), np.arange(len(rec))
+
+        seed = _sphere(centres[g], m_fof[g], thr, box, hd.a, gather_all)
+        if seed is not None:
+            seeds.append((g, seed))
+    seeds.sort(key=lambda s: s[0])
+    return [s for _, s in seeds]
