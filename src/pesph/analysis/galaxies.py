@@ -48,6 +48,7 @@ gas mass) and satellites flagged.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -231,23 +232,74 @@ def find_galaxies(snap, tau: float | None = None, min_members: int = 16, haloes=
     vel = np.concatenate([gas.vel[gsel], stars.vel])
     is_gas = np.r_[np.ones(len(gsel), bool), np.zeros(len(stars), bool)]
     src = np.r_[gsel, np.arange(len(stars))]       # index in gas or stars
-    attrs = {"tau_comoving_kpc": tau, "min_members": min_members, "n_smooth": n_smooth,
-             "redshift": snap.z, "scale_factor": a, "solar_oxygen": SOLAR_OXYGEN,
-             "oxygen": "oxygen" in gas.extra, "sfr": "sfr" in gas.extra, "theta": theta,
-             "unbind_fraction": unbind_fraction, "h_max_comoving_kpc": h_max or 0.0}
+    attrs = _attrs(snap, tau, min_members, n_smooth, theta, unbind_fraction, h_max,
+                   "oxygen" in gas.extra, "sfr" in gas.extra)
+    info = _GasInfo.of(gas)
+    m_gas0 = (gas.mass.sum() + snap.stars.mass.sum()) / max(len(snap.dm), 1)
     if len(pos) == 0:
-        return _catalogue([], snap, pos, mass, vel, is_gas, src, haloes, attrs)
+        return _catalogue([], snap, pos, mass, vel, is_gas, src, haloes, attrs, info, None, m_gas0)
+    groups = _groups(pos, mass, box, tau, min_members, n_smooth, max_steps, h_max)
+    bound, n_evals = unbind(snap, pos, mass, vel, np.r_[gsel, len(gas) + len(snap.dm) + np.arange(len(stars))],
+                            groups, tau, min_members, theta, unbind_fraction)
+    attrs["potential_evaluations"] = n_evals
+    attrs["n_groups_before_unbinding"] = len(groups)
+    return _catalogue(bound, snap, pos, mass, vel, is_gas, src, haloes, attrs, info,
+                      _near_gas_of(gas, box), m_gas0)
+
+
+def _attrs(bg, tau, min_members, n_smooth, theta, unbind_fraction, h_max, oxygen, sfr) -> dict:
+    return {"tau_comoving_kpc": tau, "min_members": min_members, "n_smooth": n_smooth,
+            "redshift": bg.z, "scale_factor": bg.a, "solar_oxygen": SOLAR_OXYGEN,
+            "oxygen": oxygen, "sfr": sfr, "theta": theta,
+            "unbind_fraction": unbind_fraction, "h_max_comoving_kpc": h_max or 0.0}
+
+
+def _groups(pos, mass, box, tau, min_members, n_smooth, max_steps, h_max):
+    """Steps 2-3: slide to the density maxima, link with tau; member index arrays of the groups
+    of at least ``min_members``."""
     moved = move_to_maxima(pos, mass, box, tau, max_steps, n_smooth, h_max=h_max or 0.0)
     labels = link_groups(moved, box, tau)
     counts = np.bincount(labels)
     order = np.argsort(labels, kind="stable")
     starts = np.r_[0, np.cumsum(counts)]
-    groups = [order[starts[g]:starts[g + 1]] for g in np.flatnonzero(counts >= min_members)]
-    bound, n_evals = unbind(snap, pos, mass, vel, np.r_[gsel, len(gas) + len(snap.dm) + np.arange(len(stars))],
-                            groups, tau, min_members, theta, unbind_fraction)
-    attrs["potential_evaluations"] = n_evals
-    attrs["n_groups_before_unbinding"] = len(groups)
-    return _catalogue(bound, snap, pos, mass, vel, is_gas, src, haloes, attrs)
+    return [order[starts[g]:starts[g + 1]] for g in np.flatnonzero(counts >= min_members)]
+
+
+@dataclass
+class _GasInfo:
+    """What the catalogue reads of the galaxy gas, indexed as the catalogue's ``src``: mass,
+    ISM flag, SFR, oxygen (or None), and the snapshot rows and IDs of those particles."""
+
+    mass: np.ndarray
+    ism: np.ndarray
+    sfr: np.ndarray
+    oxygen: np.ndarray | None
+    rows: np.ndarray | None = None     #: None: src are the snapshot rows
+    ids: np.ndarray | None = None
+    star_ids: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, gas) -> "_GasInfo":
+        return cls(gas.mass, is_ism(gas) if len(gas) else np.zeros(0, bool),
+                   gas.extra.get("sfr", np.zeros(len(gas))), gas.extra.get("oxygen"))
+
+
+def _near_gas_of(gas, box):
+    """(cold, hot) gas mass not in the ISM within r of c, from a tree of all the gas."""
+    if not len(gas):
+        return None
+    gwrap = np.mod(gas.pos, box)
+    gwrap[gwrap >= box] = 0.0
+    gtree = cKDTree(gwrap, boxsize=box)
+    ism = is_ism(gas)
+
+    def near_gas(i, c, r_max):
+        near = np.asarray(gtree.query_ball_point(c, max(r_max, 1e-12)), dtype=np.int64)
+        near = near[~ism[near]]
+        cold = gas.extra["T"][near] < T_PHASE
+        return gas.mass[near[cold]].sum(), gas.mass[near[~cold]].sum()
+
+    return near_gas
 
 
 def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=THETA,
@@ -260,8 +312,6 @@ def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=T
     in batches of at most ``BATCH_ENTRIES`` background indices, which bounds the memory.
     Returns (bound member arrays of the groups keeping >= min_members, potential evaluations).
     """
-    from pesph import _engine
-
     if not groups:
         return [], 0
     box, a = snap.box, snap.a
@@ -279,28 +329,15 @@ def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=T
 
     def run(batch, regions):
         nonlocal n_evals
-        member = np.concatenate(batch).astype(np.int64)
-        moff = np.r_[0, np.cumsum([len(g) for g in batch])].astype(np.int64)
-        bg = np.concatenate(regions).astype(np.int64)
-        boff = np.r_[0, np.cumsum([len(r) for r in regions])].astype(np.int64)
-        keep, evals = _engine.skid_unbind(gpos, gvel, gmass, member, moff, wrapped, all_mass, bg, boff,
-                                          float(box), float(a), float(hubble), float(tau * a),
-                                          G_KPC_KMS, float(theta), float(fraction), int(min_members),
-                                          int(threads))
-        n_evals += int(evals.sum())
-        keep = keep.astype(bool)
-        for g, grp in enumerate(batch):
-            k = keep[moff[g]:moff[g + 1]]
-            if k.sum() >= min_members:
-                bound.append(grp[k])
+        got, evals = _unbind_batch(gpos, gvel, gmass, batch, regions, wrapped, all_mass, box, a,
+                                   hubble, tau, theta, fraction, min_members, threads)
+        bound.extend(g for g in got if g is not None)
+        n_evals += evals
 
     batch, regions, entries = [], [], 0
     for grp in groups:
-        c = _centre(pos[grp], mass[grp], box)
-        r_grp = np.max(np.linalg.norm(periodic_offset(pos[grp], c, box), axis=1))
-        # at most just under half a box: the C++ works in minimum-image offsets from c
-        region = np.asarray(tree.query_ball_point(np.mod(c, box), min(2 * r_grp + 2 * tau, 0.49 * box)),
-                            dtype=np.int64)
+        c, radius = _region_radius(pos, mass, grp, box, tau)
+        region = np.asarray(tree.query_ball_point(np.mod(c, box), radius), dtype=np.int64)
         region = np.setdiff1d(region, all_index[grp], assume_unique=True)
         batch.append(grp)
         regions.append(region)
@@ -313,25 +350,52 @@ def unbind(snap, pos, mass, vel, all_index, groups, tau, min_members=16, theta=T
     return bound, n_evals
 
 
+def _unbind_batch(gpos, gvel, gmass, batch, regions, wrapped, all_mass, box, a, hubble, tau,
+                  theta, fraction, min_members, threads=0):
+    """One ``_engine.skid_unbind`` call for the groups ``batch`` (member indices into the galaxy
+    particle arrays) with their backgrounds ``regions`` (indices into ``wrapped``/``all_mass``).
+    Returns (for each group its bound members, None when fewer than min_members are left;
+    potential evaluations)."""
+    from pesph import _engine
+
+    member = np.concatenate(batch).astype(np.int64)
+    moff = np.r_[0, np.cumsum([len(g) for g in batch])].astype(np.int64)
+    bg = np.concatenate(regions).astype(np.int64)
+    boff = np.r_[0, np.cumsum([len(r) for r in regions])].astype(np.int64)
+    keep, evals = _engine.skid_unbind(gpos, gvel, gmass, member, moff, wrapped, all_mass, bg, boff,
+                                      float(box), float(a), float(hubble), float(tau * a),
+                                      G_KPC_KMS, float(theta), float(fraction), int(min_members),
+                                      int(threads))
+    keep = keep.astype(bool)
+    bound = []
+    for g, grp in enumerate(batch):
+        k = keep[moff[g]:moff[g + 1]]
+        bound.append(grp[k] if k.sum() >= min_members else None)
+    return bound, int(evals.sum())
+
+
+def _region_radius(pos, mass, grp, box, tau):
+    """Centre of mass of a group and the radius of its unbinding background, 2 r_group +
+    2 tau, at most just under half a box (the C++ works in minimum-image offsets)."""
+    c = _centre(pos[grp], mass[grp], box)
+    r_grp = np.max(np.linalg.norm(periodic_offset(pos[grp], c, box), axis=1))
+    return c, min(2 * r_grp + 2 * tau, 0.49 * box)
+
+
 def _centre(x, m, box):
     ref = x[0]
     return np.mod(ref + np.average(periodic_offset(x, ref, box), axis=0, weights=m), box)
 
 
-def _catalogue(groups, snap, pos, mass, vel, is_gas, src, haloes, attrs) -> GalaxyCatalogue:
-    gas = snap.gas
+def _catalogue(groups, snap, pos, mass, vel, is_gas, src, haloes, attrs, info, near_gas,
+               m_gas0) -> GalaxyCatalogue:
     box, a = snap.box, snap.a
     n = len(groups)
     cols = {k: np.zeros(n) for k in ("MStars", "MGas", "MGasISM", "MGasCold", "MGasHot", "SFR",
                                      "sSFR", "OxygenZ", "RMax")}
     cols["Centre"], cols["Velocity"] = np.zeros((n, 3)), np.zeros((n, 3))
     cols["NMembers"] = np.array([len(g) for g in groups], dtype=np.int64)
-    sfr = gas.extra.get("sfr", np.zeros(len(gas)))
-    ism = is_ism(gas) if len(gas) else np.zeros(0, bool)
-    oxy = gas.extra.get("oxygen")
-    gwrap = np.mod(gas.pos, box)
-    gwrap[gwrap >= box] = 0.0
-    gtree = cKDTree(gwrap, boxsize=box) if len(gas) else None
+    sfr, ism, oxy = info.sfr, info.ism, info.oxygen
     members = []
     for i, g in enumerate(groups):
         c = _centre(pos[g], mass[g], box)
@@ -339,24 +403,24 @@ def _catalogue(groups, snap, pos, mass, vel, is_gas, src, haloes, attrs) -> Gala
         cols["Velocity"][i] = np.average(vel[g], axis=0, weights=mass[g])
         gm = src[g[is_gas[g]]]
         cols["MStars"][i] = mass[g[~is_gas[g]]].sum()
-        cols["MGas"][i] = gas.mass[gm].sum()
-        cols["MGasISM"][i] = gas.mass[gm[ism[gm]]].sum()
+        cols["MGas"][i] = info.mass[gm].sum()
+        cols["MGasISM"][i] = info.mass[gm[ism[gm]]].sum()
         cols["SFR"][i] = sfr[gm].sum()
         r_max = np.max(np.linalg.norm(periodic_offset(pos[g], c, box), axis=1))
         cols["RMax"][i] = r_max * a
-        if gtree is not None:
-            near = np.asarray(gtree.query_ball_point(c, max(r_max, 1e-12)), dtype=np.int64)
-            near = near[~ism[near]]
-            cold = gas.extra["T"][near] < T_PHASE
-            cols["MGasCold"][i] = gas.mass[near[cold]].sum()
-            cols["MGasHot"][i] = gas.mass[near[~cold]].sum()
+        if near_gas is not None:
+            cols["MGasCold"][i], cols["MGasHot"][i] = near_gas(i, c, r_max)
         w = sfr[gm]
         cols["OxygenZ"][i] = (np.sum(w * oxy[gm]) / np.sum(w) / SOLAR_OXYGEN
                               if oxy is not None and np.sum(w) > 0 else np.nan)
-        members.append({"gas": gm, "stars": src[g[~is_gas[g]]]})
+        st = src[g[~is_gas[g]]]
+        if info.rows is None:
+            members.append({"gas": gm, "stars": st})
+        else:
+            members.append({"gas": info.rows[gm], "stars": st, "gas_ids": info.ids[gm],
+                            "star_ids": info.star_ids[st]})
     cols["sSFR"] = np.divide(cols["SFR"], cols["MStars"] / 1e9, out=np.zeros(n), where=cols["MStars"] > 0)
     # initial gas particle mass: the baryon mass per dark-matter particle (equal numbers per kind)
-    m_gas0 = (gas.mass.sum() + snap.stars.mass.sum()) / max(len(snap.dm), 1)
     cols["Resolved"] = (cols["MStars"] + cols["MGas"] > 64 * m_gas0).astype(np.int8)
     attrs["m_gas_initial_msun"] = m_gas0
     o = np.argsort(-(cols["MStars"] + 1e-30 * cols["MGas"]), kind="stable")
@@ -379,3 +443,190 @@ def _catalogue(groups, snap, pos, mass, vel, is_gas, src, haloes, attrs) -> Gala
     cols["Central"] = central
     cols["Satellite"] = ((host >= 0) & (central == 0)).astype(np.int8)
     return GalaxyCatalogue(cols, members, attrs)
+
+
+#: bytes per particle of the in-memory galaxy finder with its haloes (the snapshot's arrays,
+#: the trees of all matter and of the gas)
+IN_MEMORY_BYTES = 480
+#: bytes per galaxy particle held in memory (positions, masses, velocities, the slide's tree
+#: and moved positions, gas fields)
+GALAXY_PARTICLE_BYTES = 400
+#: bytes per particle of one unbinding tile (record, tree, wrapped copy)
+UNBIND_TILE_BYTES = 200
+
+
+def find_galaxies_file(path, tau: float | None = None, min_members: int = 16, haloes=None,
+                       n_smooth: int = N_SMOOTH, max_steps: int = 300, theta: float = THETA,
+                       unbind_fraction: float = UNBIND_FRACTION, h_max: float | None = None,
+                       max_memory_mb: float | None = None, scratch_dir: str | None = None,
+                       tiles: int | None = None) -> GalaxyCatalogue:
+    """:func:`find_galaxies` of snapshot file ``path`` within ``max_memory_mb`` MiB: in memory when
+    the snapshot fits, otherwise with the galaxy particles (stars and cold dense gas, selected
+    by a streamed pass over the gas) in memory and the unbinding's background and the gas
+    around each galaxy gathered tile by tile (:mod:`pesph.analysis.tiles`, buffer: the largest
+    background radius 2 r_group + 2 tau). The same galaxies as in memory (members, masses;
+    the gas sums around them to round-off). When the galaxy particles alone exceed the bound,
+    a one-line InputError names the least ``--max-memory`` (they are not tiled)."""
+    from pesph.analysis import tiles as T
+    from pesph.analysis.snapshot_data import load_snapshot, read_header
+    from pesph.errors import InputError
+
+    path = str(path)
+    hd = read_header(path)
+    n_all = sum(hd.counts.values())
+    budget = T.memory_bytes(max_memory_mb)
+    if tiles is None and n_all * IN_MEMORY_BYTES <= budget:
+        return find_galaxies(load_snapshot(path, max_memory_mb=max_memory_mb), tau, min_members,
+                             haloes, n_smooth, max_steps, theta, unbind_fraction, h_max)
+    box, a = hd.box, hd.a
+    if tau is None:
+        if hd.counts["dm"] == 0:
+            raise ValueError(f"{path}: give tau (no dark matter to set the default)")
+        tau = 0.04 * box / hd.counts["dm"] ** (1.0 / 3.0)
+    # 1. the galaxy particles: a streamed pass over the gas, then the stars
+    parts = {k: [] for k in ("pos", "mass", "vel", "row", "ids", "ism", "sfr", "oxygen")}
+    gas_mass = star_mass = 0.0
+    has = {"sfr": None, "oxygen": None}
+    bar = T.Progress(f"galaxy particles of {path}", n_all)
+    for a0, s in T.snapshot_chunks(path, "gas", hd.counts["gas"], max_memory_mb):
+        g = s.gas
+        gas_mass += g.mass.sum()
+        sel = np.flatnonzero(galaxy_gas(g))
+        for key in ("sfr", "oxygen"):
+            has[key] = key in g.extra
+        parts["pos"].append(g.pos[sel])
+        parts["mass"].append(g.mass[sel])
+        parts["vel"].append(g.vel[sel])
+        parts["row"].append(a0 + sel)
+        parts["ids"].append(g.ids[sel])
+        parts["ism"].append(is_ism(g)[sel])
+        parts["sfr"].append(g.extra.get("sfr", np.zeros(len(g)))[sel])
+        parts["oxygen"].append(g.extra["oxygen"][sel] if "oxygen" in g.extra else np.zeros(len(sel)))
+        bar.update(a0 + len(g))
+    stars = load_snapshot(path, kinds=("stars",), max_memory_mb=max_memory_mb).stars
+    bar.close()
+    star_mass = stars.mass.sum()
+    cat_ = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+    n_gal = len(cat_["mass"]) + len(stars)
+    if n_gal * GALAXY_PARTICLE_BYTES > budget:
+        need = math.ceil(n_gal * GALAXY_PARTICLE_BYTES / 2**20)
+        raise InputError(f"--max-memory {budget / 2**20:g} MiB cannot hold the {n_gal} galaxy "
+                         f"particles (stars and cold dense gas) of {path}; give --max-memory "
+                         f"{need} or more")
+    ng = len(cat_["mass"])
+    pos = np.concatenate([cat_["pos"].reshape(-1, 3), stars.pos])
+    mass = np.concatenate([cat_["mass"], stars.mass])
+    vel = np.concatenate([cat_["vel"].reshape(-1, 3), stars.vel])
+    is_gas = np.r_[np.ones(ng, bool), np.zeros(len(stars), bool)]
+    src = np.r_[np.arange(ng), np.arange(len(stars))]
+    info = _GasInfo(cat_["mass"], cat_["ism"].astype(bool), cat_["sfr"],
+                    cat_["oxygen"] if has["oxygen"] else None, cat_["row"].astype(np.int64),
+                    cat_["ids"].astype(np.int64), stars.ids)
+    attrs = _attrs(hd, tau, min_members, n_smooth, theta, unbind_fraction, h_max,
+                   bool(has["oxygen"]), bool(has["sfr"]))
+    m_gas0 = (gas_mass + star_mass) / max(hd.counts["dm"], 1)
+    if len(pos) == 0:
+        return _catalogue([], hd, pos, mass, vel, is_gas, src, haloes, attrs, info, None, m_gas0)
+    groups = _groups(pos, mass, box, tau, min_members, n_smooth, max_steps, h_max)
+    all_index = np.r_[cat_["row"].astype(np.int64),
+                      hd.counts["gas"] + hd.counts["dm"] + np.arange(len(stars))]
+    bound, near, n_evals, n_tiles = _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups,
+                                                     tau, min_members, theta, unbind_fraction,
+                                                     info, max_memory_mb, scratch_dir, tiles)
+    attrs["potential_evaluations"] = n_evals
+    attrs["n_groups_before_unbinding"] = len(groups)
+    attrs["tiles"] = n_tiles
+    return _catalogue(bound, hd, pos, mass, vel, is_gas, src, haloes, attrs, info,
+                      lambda i, c, r: near[i], m_gas0)
+
+
+def _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups, tau, min_members, theta,
+                     fraction, info, max_memory_mb, scratch_dir, tiles):
+    """:func:`unbind` with the background of each group from the tile holding its centre, and
+    the (cold, hot) non-ISM gas within the outermost bound member of each bound group.
+    Returns (bound groups in group order, their (cold, hot) sums, evaluations, tiles per side)."""
+    from pesph.analysis import tiles as T
+
+    box, a = hd.box, hd.a
+    if not groups:
+        return [], [], 0, 0
+    kinds = [k for k in ("gas", "dm", "stars") if hd.counts[k]]
+    centres, radii = zip(*(_region_radius(pos, mass, g, box, tau) for g in groups))
+    centres, radii = np.array(centres).reshape(-1, 3), np.array(radii)
+    hists = T.position_histograms(path, hd, kinds, max_memory_mb)
+    grid = (T.TileGrid(box, int(tiles), float(radii.max())) if tiles is not None else
+            T.choose_tiles(sum(hists.values()), box, float(radii.max()), UNBIND_TILE_BYTES,
+                           max_memory_mb, f"the galaxies of {path}"))
+    fields = [("mass", np.float64), ("T", np.float64), ("gas", np.uint8)]
+    offset = {"gas": 0, "dm": hd.counts["gas"], "stars": hd.counts["gas"] + hd.counts["dm"]}
+    gpos, gvel, gmass = (np.ascontiguousarray(x, dtype=np.float64) for x in (pos, vel, mass))
+    hubble = hd.hubble() / 1e3
+    gas_rows = info.rows                      # sorted: the gas galaxy particles' rows
+    ism_rows = gas_rows[info.ism]
+    out, near, n_evals = {}, {}, 0
+    with T.scratch(scratch_dir) as tmp:
+        spill = T.Spill(tmp, T.record_dtype(fields), "bg")
+
+        def records():
+            for kind in kinds:
+                for a0, s in T.snapshot_chunks(path, kind, hd.counts[kind], max_memory_mb):
+                    k = getattr(s, kind)
+                    rec = np.zeros(len(k), dtype=spill.dtype)
+                    rec["row"] = offset[kind] + np.arange(a0, a0 + len(k))
+                    rec["pos"], rec["mass"] = k.pos, k.mass
+                    if kind == "gas":
+                        rec["T"], rec["gas"] = k.extra["T"], 1
+                    yield rec
+
+        T.bin_records(grid, spill, records(), T.Progress(
+            f"particles of {path} to {grid.count} tiles", sum(hd.counts[k] for k in kinds)))
+        where = grid.flat(grid.own(T.wrap(centres, box)))
+        bar = T.Progress(f"unbinding of the galaxies of {path}", len(groups))
+        done = 0
+        for t in np.unique(where):
+            rec = spill.read(t)
+            rec = rec[np.argsort(rec["row"], kind="stable")]
+            wrapped = np.ascontiguousarray(T.wrap(rec["pos"], box))
+            tree = cKDTree(wrapped, boxsize=box)
+            mine = np.flatnonzero(where == t)
+            regions = []
+            for gi in mine:
+                region = np.sort(np.asarray(tree.query_ball_point(np.mod(centres[gi], box),
+                                                                  radii[gi]), dtype=np.int64))
+                keep = ~np.isin(rec["row"][region], all_index[groups[gi]], assume_unique=True)
+                regions.append(region[keep])
+            start = 0
+            while start < len(mine):           # batches of at most BATCH_ENTRIES background rows
+                stop, entries = start, 0
+                while stop < len(mine) and (stop == start or entries < BATCH_ENTRIES):
+                    entries += len(regions[stop])
+                    stop += 1
+                got, ev = _unbind_batch(gpos, gvel, gmass, [groups[gi] for gi in mine[start:stop]],
+                                        regions[start:stop], wrapped,
+                                        np.ascontiguousarray(rec["mass"]), box, a, hubble, tau,
+                                        theta, fraction, min_members)
+                n_evals += ev
+                for gi, g in zip(mine[start:stop], got):
+                    if g is not None:
+                        out[gi] = g
+                start = stop
+            # gas around the bound groups (non-ISM: ISM gas is flagged by row)
+            is_gas = rec["gas"] > 0
+            gidx = np.flatnonzero(is_gas)
+            gas_ism = np.isin(rec["row"][gidx], ism_rows)
+            gtree = cKDTree(wrapped[gidx], boxsize=box) if len(gidx) else None
+            for gi in mine:
+                if gi not in out or gtree is None:
+                    continue
+                g = out[gi]
+                c = _centre(pos[g], mass[g], box)
+                r_max = np.max(np.linalg.norm(periodic_offset(pos[g], c, box), axis=1))
+                nb = np.asarray(gtree.query_ball_point(c, max(r_max, 1e-12)), dtype=np.int64)
+                nb = nb[~gas_ism[nb]]
+                cold = rec["T"][gidx[nb]] < T_PHASE
+                near[gi] = (rec["mass"][gidx[nb[cold]]].sum(), rec["mass"][gidx[nb[~cold]]].sum())
+            done += len(mine)
+            bar.update(done)
+        bar.close()
+    order = sorted(out)
+    return [out[g] for g in order], [near.get(g, (0.0, 0.0)) for g in order], n_evals, grid.n
