@@ -59,8 +59,10 @@ def write_catalogue(path, snap, haloes=None, galaxies=None, overwrite: bool = Fa
                 for name, col in galaxies.columns.items():
                     ds = g.create_dataset(name, data=np.asarray(col))
                     ds.attrs["units"] = np.bytes_(GALAXY_UNITS.get(name, ""))
-                for kind, ids in (("Gas", snap.gas.ids), ("Star", snap.stars.ids)):
-                    lists = [ids[m["gas" if kind == "Gas" else "stars"]] for m in galaxies.members]
+                for kind, key, id_key in (("Gas", "gas", "gas_ids"), ("Star", "stars", "star_ids")):
+                    # members found on tiles carry their IDs (the snapshot is not in memory)
+                    lists = [m[id_key] if id_key in m else getattr(snap, key).ids[m[key]]
+                             for m in galaxies.members]
                     offsets = np.r_[0, np.cumsum([len(x) for x in lists])].astype(np.int64)
                     g.create_dataset(f"{kind}IDs", data=np.concatenate(lists).astype(np.int64)
                                      if lists else np.zeros(0, np.int64))

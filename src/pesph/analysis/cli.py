@@ -28,8 +28,10 @@ def add_catalogue_options(parser) -> None:
                         help="galaxies: SKID linking length and softening in comoving kpc "
                              "(default 0.04 of the mean dark-matter spacing)")
     parser.add_argument("--max-memory", type=float, default=None, metavar="MB",
-                        help="haloes, galaxies: bound of the read buffers [MiB] (default 256; "
-                             "the catalogues hold the particles they need)")
+                        help="bound of the analysis' memory [MiB] beyond the interpreter "
+                             "(default 256): read buffers; haloes, galaxies and fof on spatial "
+                             "tiles when the snapshot does not fit; power's mesh assignment "
+                             "in chunks")
     parser.add_argument("--centre", choices=("auto", "potential", "densest"), default="auto",
                         help="haloes, galaxies: halo centre, the potential minimum (needs the "
                              "Potential dataset) or the densest dark-matter particle "
@@ -39,9 +41,10 @@ def add_catalogue_options(parser) -> None:
 def analyse_catalogue(args) -> int:
     """``pesph analyse haloes|galaxies``: find them, print a summary, write the catalogue."""
     from pesph.analysis.catalogue import write_catalogue
-    from pesph.analysis.galaxies import find_galaxies
-    from pesph.analysis.haloes import find_haloes
-    from pesph.analysis.snapshot_data import load_snapshot
+    from pesph.analysis.galaxies import IN_MEMORY_BYTES, find_galaxies, find_galaxies_file
+    from pesph.analysis.haloes import find_haloes, find_haloes_file
+    from pesph.analysis.snapshot_data import load_snapshot, read_header
+    from pesph.analysis.tiles import memory_bytes
 
     t0 = time.perf_counter()
     out = args.output or os.path.splitext(args.snapshot)[0] + f"_{args.what}.hdf5"
@@ -49,16 +52,30 @@ def analyse_catalogue(args) -> int:
         out += ".hdf5"
     if os.path.exists(out) and not args.overwrite:
         raise InputError(f"{out}: exists (use --overwrite)")
-    snap = load_snapshot(args.snapshot, max_memory_mb=args.max_memory)
-    _progress(f"read {args.snapshot}: {len(snap.gas)} gas, {len(snap.dm)} dark matter, "
-              f"{len(snap.stars)} star particles, z = {snap.z:.3f}", t0)
+    hd = read_header(args.snapshot)
+    fits = sum(hd.counts.values()) * IN_MEMORY_BYTES <= memory_bytes(args.max_memory)
+    scratch = os.path.dirname(os.path.abspath(out))
     try:
-        haloes = find_haloes(snap, b=args.b, min_members=args.min_members, centre=args.centre)
+        if fits:
+            snap = load_snapshot(args.snapshot, max_memory_mb=args.max_memory)
+            _progress(f"read {args.snapshot}: {len(snap.gas)} gas, {len(snap.dm)} dark matter, "
+                      f"{len(snap.stars)} star particles, z = {snap.z:.3f}", t0)
+            haloes = find_haloes(snap, b=args.b, min_members=args.min_members, centre=args.centre)
+        else:
+            snap = hd
+            _progress(f"{args.snapshot}: {hd.counts['gas']} gas, {hd.counts['dm']} dark matter, "
+                      f"{hd.counts['stars']} star particles, z = {hd.z:.3f}: more than "
+                      f"--max-memory holds, on spatial tiles", t0)
+            haloes = find_haloes_file(args.snapshot, b=args.b, min_members=args.min_members,
+                                      centre=args.centre, max_memory_mb=args.max_memory,
+                                      scratch_dir=scratch)
         _progress(f"{len(haloes)} SO haloes (Delta_c = {haloes.attrs['Delta_c']:.1f}, centre "
                   f"{haloes.attrs['centre']})", t0)
         galaxies = None
         if args.what == "galaxies":
-            galaxies = find_galaxies(snap, tau=args.tau, haloes=haloes)
+            galaxies = (find_galaxies(snap, tau=args.tau, haloes=haloes) if fits else
+                        find_galaxies_file(args.snapshot, tau=args.tau, haloes=haloes,
+                                           max_memory_mb=args.max_memory, scratch_dir=scratch))
             _progress(f"{len(galaxies)} galaxies ({int(galaxies.columns['Resolved'].sum())} "
                       "resolved)", t0)
     except ValueError as exc:

@@ -62,6 +62,7 @@ class Run:
     label: str
     snapshots: list
     max_memory_mb: float | None = None
+    scratch_dir: str | None = None     #: where tile files go (default: the system's temp dir)
     _cache: OrderedDict = field(default_factory=OrderedDict, repr=False)
     _headers: dict = field(default_factory=dict, repr=False)
 
@@ -80,6 +81,15 @@ class Run:
             self._headers[path] = read_header(path)
         return self._headers[path]
 
+    def fits(self, path) -> bool:
+        """Whether the halo and galaxy finders of one output fit ``max_memory_mb`` in memory
+        (otherwise they run on spatial tiles, :mod:`pesph.analysis.tiles`)."""
+        from pesph.analysis.galaxies import IN_MEMORY_BYTES
+        from pesph.analysis.tiles import memory_bytes
+
+        return sum(self.header(path).counts.values()) * IN_MEMORY_BYTES \
+            <= memory_bytes(self.max_memory_mb)
+
     def snapshot(self, path):
         e = self._entry(path)
         if "snap" not in e:
@@ -90,20 +100,47 @@ class Run:
         """SO haloes of one output (computed once while the output is kept)."""
         e = self._entry(path)
         if "haloes" not in e:
-            from pesph.analysis.haloes import find_haloes
+            from pesph.analysis.haloes import find_haloes, find_haloes_file
 
-            e["haloes"] = find_haloes(self.snapshot(path))
+            e["haloes"] = (find_haloes(self.snapshot(path)) if self.fits(path) else
+                           find_haloes_file(path, max_memory_mb=self.max_memory_mb,
+                                            scratch_dir=self.scratch_dir))
         return e["haloes"]
 
-    def catalogues(self, path):
-        """(snapshot, haloes, galaxies) of one output (computed once while it is kept)."""
+    def catalogues(self, path, whole: bool = False):
+        """(snapshot, haloes, galaxies) of one output (computed once while it is kept); the
+        snapshot is its header when the output does not fit the memory bound, unless
+        ``whole``."""
         e = self._entry(path)
         if "cat" not in e:
-            from pesph.analysis.galaxies import find_galaxies
+            from pesph.analysis.galaxies import find_galaxies, find_galaxies_file
 
-            snap, haloes = self.snapshot(path), self.haloes(path)
-            e["cat"] = (snap, haloes, find_galaxies(snap, haloes=haloes))
+            haloes = self.haloes(path)
+            if self.fits(path):
+                snap = self.snapshot(path)
+                e["cat"] = (snap, haloes, find_galaxies(snap, haloes=haloes))
+            else:
+                e["cat"] = (self.header(path), haloes, find_galaxies_file(
+                    path, haloes=haloes, max_memory_mb=self.max_memory_mb,
+                    scratch_dir=self.scratch_dir))
+        if whole and not self.fits(path):
+            return (self.snapshot(path),) + e["cat"][1:]
         return e["cat"]
+
+    def gas_sfr(self, path):
+        """Total SFR of the gas [Msun/yr] (None without StarFormationRate), streamed when the
+        output does not fit the memory bound."""
+        if self.fits(path):
+            sfr = self.snapshot(path).gas.extra.get("sfr")
+            return None if sfr is None else float(sfr.sum())
+        from pesph.analysis.snapshot_data import iter_chunks
+
+        total = 0.0
+        for chunk in iter_chunks(path, "gas", self.max_memory_mb):
+            if "sfr" not in chunk.gas.extra:
+                return None
+            total += float(chunk.gas.extra["sfr"].sum())
+        return total
 
 
 def find_runs(paths, max_memory_mb: float | None = None) -> list[Run]:
@@ -422,7 +459,7 @@ def fig_accretion(runs, out, t_cut=None):
     data, rows = {}, []
     for k, run in enumerate(runs):
         # a generator: two consecutive outputs in memory at a time (Run keeps a few)
-        seq = ((s, g, h) for s, h, g in (run.catalogues(p) for p in run.snapshots))
+        seq = ((s, g, h) for s, h, g in (run.catalogues(p, whole=True) for p in run.snapshots))
         res = classify_accretion(seq, t_cut or T_CUT_H19)
         z = np.array([r["z_mid"] for r in res])
         modes = [m for m in MODES if m != "wind" or res[-1]["has_wind_field"]]
@@ -493,13 +530,14 @@ def fig_sfrd(runs, out):
     for k, run in enumerate(runs):
         zs, rho, split = [], [], []
         for s in run.snapshots:
-            snap = run.snapshot(s)
-            if "sfr" not in snap.gas.extra:
+            snap = run.header(s)
+            sfr = run.gas_sfr(s)
+            if sfr is None:
                 raise InputError(f"{s}: PartType0 has no StarFormationRate (a run without "
                                  "StarFormation has no SFR density)")
             vol = (snap.box / 1e3) ** 3
             zs.append(snap.z)
-            rho.append(float(snap.gas.extra["sfr"].sum() / vol))
+            rho.append(sfr / vol)
             h = run.haloes(s)
             lm = np.log10(np.maximum(h.m_vir, 1e-30))
             split.append([float(h.sfr[(lm >= a) & (lm < b)].sum() / vol)
@@ -599,7 +637,14 @@ def make_figure(name: str, run_paths, output=None, overwrite: bool = False,
         raise InputError(f"unknown figure {name!r}; known: {', '.join(FIGURES)}, all")
     out = Path(output or f"figures_{name}")
     _check_targets(name, out, overwrite)
-    return _draw(name, find_runs(run_paths, max_memory_mb), out, **options)
+    return _draw(name, _scratch_in(find_runs(run_paths, max_memory_mb), out), out, **options)
+
+
+def _scratch_in(runs, out: Path):
+    """Tile files of the halo and galaxy finders in the output directory."""
+    for r in runs:
+        r.scratch_dir = str(out)
+    return runs
 
 
 def _check_targets(name: str, out: Path, overwrite: bool) -> None:
@@ -619,7 +664,7 @@ def make_all_figures(run_paths, output=None, overwrite: bool = False,
     out = Path(output or "figures")
     for name in FIGURES:
         _check_targets(name, out / name, overwrite)
-    runs = find_runs(run_paths, max_memory_mb)
+    runs = _scratch_in(find_runs(run_paths, max_memory_mb), out)
     files, skipped = [], {}
     for name in FIGURES:
         print(f"pesph: figures all: {name} ...", flush=True)

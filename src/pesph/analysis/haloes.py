@@ -259,8 +259,7 @@ def _halo_catalogue(seeds, box, bg, delta, attrs) -> HaloCatalogue:
 #: bytes per particle of the in-memory halo finder (the snapshot's arrays of every kind, the
 #: FoF pairs, the trees; measured on the 2x32^3 boxes tiled 2^3, docs/analysis.md)
 IN_MEMORY_BYTES = 420
-#: bytes per particle of one FoF tile (record, FoF pairs, tree) and of one SO tile
-FOF_TILE_BYTES = 260
+#: bytes per particle of one SO tile (record, tree, the sorted copy)
 SO_TILE_BYTES = 260
 
 
@@ -310,7 +309,7 @@ def find_haloes_file(path, b: float = 0.2, min_members: int = 32, centre: str = 
     thr = delta * hd.rho_crit() * hd.a**3
     with T.scratch(scratch_dir) as tmp:
         # 1. FoF of the dark matter on tiles; centres: lowest potential or densest member
-        grid = grid_for(hists["dm"], buffer, FOF_TILE_BYTES, f"the FoF of {path}")
+        grid = grid_for(hists["dm"], buffer, T.FOF_TILE_BYTES, f"the FoF of {path}")
         fields = [("mass", np.float64)] + ([("pot", np.float64)] if centre == "potential" else [])
         spill = T.Spill(os.path.join(tmp), T.record_dtype(fields), "dm")
 

@@ -99,8 +99,20 @@ def power_spectrum(pos, mass, box_size: float, n_mesh: int = 64, n_bins: int = 1
     pos = np.asarray(pos, dtype=float)
     m = np.broadcast_to(np.asarray(mass, dtype=float), (len(pos),))
     rho = cic_assign(pos, m, n_mesh, box_size)
+    return power_spectrum_of_density(rho, np.sum(m), np.sum(m**2), box_size, n_bins=n_bins,
+                                     subtract_shot_noise=subtract_shot_noise,
+                                     deconvolve=deconvolve, k_max=k_max, log_bins=log_bins,
+                                     workers=workers)
+
+
+def power_spectrum_of_density(rho, sum_m: float, sum_m2: float, box_size: float, n_bins: int = 16,
+                              subtract_shot_noise: bool = True, deconvolve: bool = True,
+                              k_max: float | None = None, log_bins: bool = False, workers: int = 1):
+    """:func:`power_spectrum` from the CIC density mesh ``rho`` of the particles and the sums of
+    their masses and squared masses (so that the assignment can be made chunk by chunk)."""
+    n_mesh = rho.shape[0]
     delta = rho / rho.mean() - 1.0
-    shot = box_size**3 * np.sum(m**2) / np.sum(m) ** 2 if subtract_shot_noise else 0.0
+    shot = box_size**3 * sum_m2 / sum_m ** 2 if subtract_shot_noise else 0.0
     window = cic_window(n_mesh) ** 2 if deconvolve else None
     res = power_spectrum_mesh(delta, box_size, n_bins=n_bins, k_max=k_max, log_bins=log_bins,
                               workers=workers, window=window, shot_noise=shot,

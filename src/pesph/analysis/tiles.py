@@ -51,6 +51,8 @@ from pesph.errors import InputError
 HIST_CELLS = 64
 #: most tiles per side
 MAX_TILES = 16
+#: bytes per particle of one FoF tile (record, wrapped copy, tree, friend pairs, labels)
+FOF_TILE_BYTES = 260
 #: flags of a tile record
 OWN, OVERLAP = 1, 2
 

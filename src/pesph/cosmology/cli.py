@@ -42,17 +42,115 @@ def _cmd_ic(args) -> int:
     return 0
 
 
-def _load_matter(path):
-    """All particle types of a snapshot: positions (kpc/h), masses (1e10 Msun/h), velocities, header."""
-    from .ics_io import read_particles
+#: particle types of ``pesph analyse fof|power|massfunction``
+MATTER_TYPES = ("PartType0", "PartType1")
+#: bytes per particle of the whole-snapshot FoF (positions, masses, velocities, tree, pairs)
+FOF_IN_MEMORY_BYTES = 300
 
-    parts, header = read_particles(path)
+
+def _header(path) -> dict:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["Header"].attrs.items()}
+
+
+def _matter_chunks(path, rows: int, fields=("Coordinates", "Masses", "Velocities")):
+    """(type, first row, {dataset: chunk}) of the matter types in row chunks (code units; a
+    missing Masses dataset from Header/MassTable)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        header = f["Header"].attrs
+        for t in MATTER_TYPES:
+            if t not in f or "Coordinates" not in f[t]:
+                continue
+            grp = f[t]
+            n = len(grp["Coordinates"])
+            for a in range(0, n, max(int(rows), 1)):
+                b = min(a + int(rows), n)
+                out = {}
+                for name in fields:
+                    if name == "Masses" and name not in grp:
+                        mt = np.asarray(header.get("MassTable", np.zeros(6)))
+                        out[name] = np.full(b - a, mt[int(t[-1])])
+                    else:
+                        out[name] = grp[name][a:b]
+                yield t, a, out
+
+
+def _matter_count(path) -> int:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return sum(len(f[t]["Coordinates"]) for t in MATTER_TYPES
+                   if t in f and "Coordinates" in f[t])
+
+
+def _load_matter(path):
+    """Gas and dark matter of a snapshot: positions (kpc/h), masses (1e10 Msun/h), velocities,
+    header."""
+    parts = {}
+    for t, _, d in _matter_chunks(path, 1 << 62):
+        parts[t] = d
     if not parts:
         raise ValueError(f"{path}: no PartType0/PartType1 groups")
+    header = _header(path)
     pos = np.concatenate([p["Coordinates"] for p in parts.values()])
     mass = np.concatenate([p["Masses"] for p in parts.values()])
     vel = np.concatenate([p["Velocities"] for p in parts.values()])
     return pos, mass, vel, header
+
+
+def _fof_tiled(path, box, b, min_members, max_memory_mb, scratch_dir):
+    """FoF of the gas and dark matter of ``path`` on spatial tiles within ``max_memory_mb``
+    (:mod:`pesph.analysis.tiles`): the same groups as the whole-snapshot FoF."""
+    from pesph.analysis import tiles as T
+    from pesph.analysis.stream import chunk_rows
+
+    n = _matter_count(path)
+    link = b * (box**3 / n) ** (1.0 / 3.0)
+    rows = chunk_rows(200, max_memory_mb)
+    hist = np.zeros((T.HIST_CELLS,) * 3, dtype=np.int64)
+    for _, _, d in _matter_chunks(path, rows, ("Coordinates",)):
+        T.histogram(T.wrap(np.asarray(d["Coordinates"], float), box), box, out=hist)
+    grid = T.choose_tiles(hist, box, link, T.FOF_TILE_BYTES, max_memory_mb, f"the FoF of {path}")
+    dtype = T.record_dtype([("mass", np.float64), ("vel", np.float64, 3)])
+
+    def records():
+        offset, last = 0, None
+        for t, a, d in _matter_chunks(path, rows):
+            if t != last and last is not None:
+                offset += done
+            last, done = t, a + len(d["Coordinates"])
+            rec = np.zeros(len(d["Coordinates"]), dtype=dtype)
+            rec["row"] = offset + a + np.arange(len(rec))
+            rec["pos"], rec["mass"], rec["vel"] = d["Coordinates"], d["Masses"], d["Velocities"]
+            yield rec
+
+    with T.scratch(scratch_dir) as tmp:
+        spill = T.Spill(tmp, dtype)
+        T.bin_records(grid, spill, records(), T.Progress(f"particles of {path} to {grid.count} "
+                                                         "tiles", n))
+        return T.tiled_fof(grid, spill, link, min_members, velocities=True,
+                           what=f"FoF of {path}").catalogue
+
+
+def _power_streamed(path, box, n_mesh, rows, **kw):
+    """:func:`pesph.analysis.power_spectrum.power_spectrum` with the CIC assignment in row
+    chunks (the mesh, not the particles, in memory)."""
+    from pesph.analysis.power_spectrum import power_spectrum_of_density
+    from pesph.cosmology.pm import cic_assign
+
+    rho, sm, sm2 = None, 0.0, 0.0
+    for _, _, d in _matter_chunks(path, rows, ("Coordinates", "Masses")):
+        m = np.asarray(d["Masses"], float)
+        part = cic_assign(np.asarray(d["Coordinates"], float) / 1e3, m, n_mesh, box / 1e3)
+        rho = part if rho is None else rho + part
+        sm, sm2 = sm + np.sum(m), sm2 + np.sum(m**2)
+    if rho is None:
+        raise ValueError(f"{path}: no PartType0/PartType1 groups")
+    return power_spectrum_of_density(rho, sm, sm2, box / 1e3, **kw)
 
 
 def _readable_log_ticks(axis, lo: float, hi: float) -> None:
@@ -128,8 +226,14 @@ def _cmd_analyse(args) -> int:
 
         return analyse_catalogue(args)
 
+    from pesph.analysis.stream import chunk_rows
+    from pesph.analysis.tiles import memory_bytes
+
     try:
-        pos, mass, vel, header = _load_matter(args.snapshot)
+        header = _header(args.snapshot)
+        n_matter = _matter_count(args.snapshot)
+        if not n_matter:
+            raise ValueError(f"{args.snapshot}: no PartType0/PartType1 groups")
     except (OSError, KeyError, ValueError) as exc:
         print(f"pesph: error: analyse: {exc}", file=sys.stderr)
         return 2
@@ -153,9 +257,13 @@ def _cmd_analyse(args) -> int:
         from pesph.analysis.power_spectrum import power_spectrum
         from .power import LinearPower
 
-        res = power_spectrum(pos / 1e3, mass, box / 1e3, n_mesh=args.n_mesh, n_bins=args.n_bins,
-                             subtract_shot_noise=not args.no_shot_noise, workers=args.workers,
-                             log_bins=not args.linear_bins)
+        # the CIC assignment in chunks: the particles' positions and masses and the CIC
+        # temporaries (~120 B per particle) plus the meshes within --max-memory
+        mesh_bytes = 3 * 8 * args.n_mesh**3
+        rows = chunk_rows(120, max(memory_bytes(args.max_memory) - mesh_bytes, 2**20) / 2**20)
+        res = _power_streamed(args.snapshot, box, args.n_mesh, rows, n_bins=args.n_bins,
+                              subtract_shot_noise=not args.no_shot_noise, workers=args.workers,
+                              log_bins=not args.linear_bins)
         ok = res["n_modes"] > 0
         k, pk = res["k"][ok], res["power"][ok]
         lin = LinearPower(model=args.power_model)(k, z)
@@ -174,7 +282,20 @@ def _cmd_analyse(args) -> int:
               f"{k[-1]:.3g} h/Mpc, P(k_min) = {pk[0]:.4g} (Mpc/h)^3 (linear theory "
               f"{lin[0]:.4g}){amp}")
     else:
-        cat = friends_of_friends(pos, box, b=args.b, mass=mass, vel=vel, min_members=args.min_members)
+        if n_matter * FOF_IN_MEMORY_BYTES <= memory_bytes(args.max_memory):
+            pos, mass, vel, _ = _load_matter(args.snapshot)
+            cat = friends_of_friends(pos, box, b=args.b, mass=mass, vel=vel,
+                                     min_members=args.min_members)
+            del pos, mass, vel
+        else:
+            from pesph.errors import InputError
+
+            try:
+                cat = _fof_tiled(args.snapshot, box, args.b, args.min_members, args.max_memory,
+                                 os.path.dirname(os.path.abspath(prefix)))
+            except InputError as exc:
+                print(f"pesph: error: analyse {args.what}: {exc}", file=sys.stderr)
+                return 2
         m_msun_h = cat.mass * 1e10
         if args.what == "fof":
             result.update(linking_length_kpc_h=cat.linking_length, n_groups=len(cat),
