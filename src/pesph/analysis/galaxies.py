@@ -579,7 +579,8 @@ def _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups, tau, min_membe
                     yield rec
 
         T.bin_records(grid, spill, records(), T.Progress(
-            f"particles of {path} to {grid.count} tiles", sum(hd.counts[k] for k in kinds)))
+            f"particles of {path} to {grid.count} tiles", sum(hd.counts[k] for k in kinds)),
+            max_memory_mb)
         where = grid.flat(grid.own(T.wrap(centres, box)))
         bar = T.Progress(f"unbinding of the galaxies of {path}", len(groups))
         done = 0
@@ -627,6 +628,8 @@ def _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups, tau, min_membe
                 near[gi] = (rec["mass"][gidx[nb[cold]]].sum(), rec["mass"][gidx[nb[~cold]]].sum())
             done += len(mine)
             bar.update(done)
+            del rec, wrapped, tree, regions
+            T.release_memory()
         bar.close()
     order = sorted(out)
     return [out[g] for g in order], [near.get(g, (0.0, 0.0)) for g in order], n_evals, grid.n

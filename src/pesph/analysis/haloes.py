@@ -323,7 +323,8 @@ def find_haloes_file(path, b: float = 0.2, min_members: int = 32, centre: str = 
                 yield rec
 
         T.bin_records(grid, spill, dm_records(), T.Progress(f"dark matter of {path} to "
-                                                             f"{grid.count} tiles", n_dm))
+                                                             f"{grid.count} tiles", n_dm),
+                      max_memory_mb)
         if centre == "potential":
             def score(tile, rec, cand):
                 return -rec["pot"][cand], np.ones(len(cand), dtype=bool)
@@ -378,7 +379,7 @@ def _so_on_tiles(path, hd, kinds, grid, centres, m_fof, thr, max_memory_mb, tmp)
 
     n_all = sum(hd.counts[k] for k in kinds)
     T.bin_records(grid, spill, records(), T.Progress(f"particles of {path} to {grid.count} "
-                                                     f"tiles", n_all))
+                                                     f"tiles", n_all), max_memory_mb)
     where = grid.flat(grid.own(T.wrap(centres, box)))
     seeds, retry = [], []
     bar = T.Progress(f"SO haloes of {path}", len(centres))
@@ -404,6 +405,8 @@ def _so_on_tiles(path, hd, kinds, grid, centres, m_fof, thr, max_memory_mb, tmp)
                 seeds.append((g, seed))
             done += 1
             bar.update(done)
+        del rec, view, tree
+        T.release_memory()
     bar.close()
     for g in retry:          # spheres larger than the buffer: every tile's own particles
         def gather_all(c, r):

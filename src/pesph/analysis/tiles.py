@@ -43,7 +43,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from pesph.analysis.fof import GroupCatalogue, fof_labels
+from pesph.analysis.fof import GroupCatalogue
 from pesph.analysis.stream import DEFAULT_MAX_MEMORY_MB, Progress
 from pesph.errors import InputError
 
@@ -238,20 +238,43 @@ def choose_tiles(hist, box: float, buffer: float, bytes_per_particle: float,
                      f"give --max-memory {math.ceil(least / 2**20)} or more")
 
 
-def bin_records(grid: TileGrid, spill: Spill, chunks, progress: Progress | None = None) -> None:
+def bin_records(grid: TileGrid, spill: Spill, chunks, progress: Progress | None = None,
+                max_memory_mb: float | None = None) -> None:
     """Append the records of every chunk (structured arrays of ``spill.dtype`` with ``row`` and
-    ``pos`` set) to the tiles whose extended regions hold them."""
+    ``pos`` set) to the tiles whose extended regions hold them, in pieces whose copies (one
+    per extended region a record lies in) and index temporaries stay within a quarter of the
+    bound."""
+    copies = (1.0 + 2.0 * min(grid.buffer, grid.box) / grid.edge) ** 3 if grid.n > 1 else 1.0
+    rows = max(1024, int(memory_bytes(max_memory_mb) / 4 / (copies * (spill.dtype.itemsize + 64)
+                                                             + 200)))
     done = 0
     for rec in chunks:
-        idx, tile, flags = grid.memberships(wrap(rec["pos"], grid.box))
-        out = rec[idx]
-        out["flags"] = flags
-        spill.append(tile, out)
+        for a in range(0, len(rec), rows):
+            part = rec[a:a + rows]
+            idx, tile, flags = grid.memberships(wrap(part["pos"], grid.box))
+            out = part[idx]
+            out["flags"] = flags
+            del idx
+            spill.append(tile, out)
+            del out, tile, flags
         done += len(rec)
+        del rec
         if progress is not None:
             progress.update(done)
+    release_memory()
     if progress is not None:
         progress.close()
+
+
+def release_memory() -> None:
+    """Give freed heap memory back to the system (glibc ``malloc_trim``; no-op elsewhere), so
+    that the resident size after one tile does not stay at that tile's peak."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 # ----------------------------------------------------------------------------------- FoF
@@ -336,7 +359,7 @@ def tiled_fof(grid: TileGrid, spill: Spill, linking_length: float, min_members: 
             continue
         rows, pos, own = rec["row"], rec["pos"], (rec["flags"] & OWN) > 0
         over = (rec["flags"] & OVERLAP) > 0
-        comp = fof_labels(pos, box, linking_length)
+        comp = _local_fof(pos, grid, t, linking_length)
         nc = int(comp.max()) + 1
         lab = np.full(nc, np.iinfo(np.int64).max, dtype=np.int64)
         np.minimum.at(lab, comp, rows)
@@ -360,6 +383,8 @@ def tiled_fof(grid: TileGrid, spill: Spill, linking_length: float, min_members: 
         if members:
             label_spill.append(np.full(int(own.sum()), t), np.rec.fromarrays(
                 [rows[own], lab[comp[own]]], dtype=label_spill.dtype))
+        del rec, rows, pos, own, over, comp, s
+        release_memory()
     bar.close()
     empty = _summaries(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
                        np.zeros((0, 3)), np.zeros(0), None, np.zeros(0, bool), None, box)
@@ -370,13 +395,13 @@ def tiled_fof(grid: TileGrid, spill: Spill, linking_length: float, min_members: 
     groups = _cat([finals, _take(merged, merged["count"] >= min_members)])
     if pending and score is not None:
         p = _cat(pending)
-        values = score.finish(p["row"], p["pos"])
         lab = root_of(p["label"])
         order = np.argsort(groups["label"])
         if len(order):
             at = np.minimum(np.searchsorted(groups["label"], lab, sorter=order), len(order) - 1)
-            hit = groups["label"][order[at]] == lab
-            _reduce_best(groups, order[at[hit]], values[hit], p["row"][hit], p["pos"][hit])
+            hit = groups["label"][order[at]] == lab          # members of kept groups only
+            values = score.finish(p["row"][hit], p["pos"][hit])
+            _reduce_best(groups, order[at[hit]], values, p["row"][hit], p["pos"][hit])
     o = np.lexsort((groups["label"], -groups["mass"]))
     groups = _take(groups, o)
     mass = groups["mass"]
@@ -386,6 +411,25 @@ def tiled_fof(grid: TileGrid, spill: Spill, linking_length: float, min_members: 
     cat = GroupCatalogue(mass, groups["count"].astype(np.int64), com, vel, member_rows, None,
                          float(linking_length))
     return TiledGroups(cat, groups["label"], groups["best_row"], groups["best_pos"], grid)
+
+
+def _local_fof(pos, grid: TileGrid, tile: int, link: float) -> np.ndarray:
+    """Component labels 0..n-1 of the FoF of one tile's records, from the engine's union-find
+    on a cell grid (``_engine.fof_labels``, O(N) memory; a pair list would hold tens of pairs
+    per clustered particle). The positions are shifted into the frame of the extended region,
+    inside a fake periodic box one linking length larger than the region (no link across its
+    faces), so that the grid's cells follow the tile, not the whole box."""
+    from pesph import _engine
+
+    box = grid.box
+    x = wrap(pos, box)
+    if grid.edge + 2 * grid.buffer + 2 * link < box:
+        x = np.mod(x - (grid.lower(tile) - grid.buffer), box)
+        frame = float(x.max()) + 1.01 * link
+    else:
+        frame = box
+    roots = _engine.fof_labels(np.ascontiguousarray(x), frame, float(link))
+    return np.unique(roots, return_inverse=True)[1].reshape(-1)
 
 
 def _union(links):
@@ -467,6 +511,8 @@ class DensestScore:
     particles whose k-th neighbour could lie outside the extended region are finished by a
     pass over all tiles (:meth:`finish`)."""
 
+    BLOCK = 4096
+
     def __init__(self, grid: TileGrid, spill: Spill, k: int):
         self.grid, self.spill, self.k = grid, spill, int(k)
 
@@ -477,10 +523,15 @@ class DensestScore:
         if len(rec) < self.k:
             return np.zeros(len(cand)), np.zeros(len(cand), bool)
         x = wrap(rec["pos"], box)
-        d, idx = cKDTree(x, boxsize=box).query(x[cand], k=self.k)
-        r = np.maximum(d[:, -1], 1e-30)
-        rho = rec["mass"][idx].sum(axis=1) / (4.0 / 3.0 * np.pi * r**3)
-        return rho, self.grid.contains(x[cand], d[:, -1], tile)
+        tree = cKDTree(x, boxsize=box)
+        rho, rk = np.zeros(len(cand)), np.zeros(len(cand))
+        for a in range(0, len(cand), self.BLOCK):     # bounded (block, k) temporaries
+            c = cand[a:a + self.BLOCK]
+            d, idx = tree.query(x[c], k=self.k)
+            r = np.maximum(d[:, -1], 1e-30)
+            rho[a:a + len(c)] = rec["mass"][idx].sum(axis=1) / (4.0 / 3.0 * np.pi * r**3)
+            rk[a:a + len(c)] = d[:, -1]
+        return rho, self.grid.contains(x[cand], rk, tile)
 
     def finish(self, rows, pos):
         """Densities of the points ``pos`` from the k nearest own records of all tiles."""
@@ -494,13 +545,17 @@ class DensestScore:
             if not len(rec):
                 continue
             kk = min(k, len(rec))
-            d, idx = cKDTree(wrap(rec["pos"], box), boxsize=box).query(q, k=kk)
-            d, idx = d.reshape(len(q), kk), idx.reshape(len(q), kk)
-            dd = np.concatenate([best_d, d], axis=1)
-            mm = np.concatenate([best_m, rec["mass"][idx]], axis=1)
-            o = np.argsort(dd, axis=1, kind="stable")[:, :k]
-            best_d = np.take_along_axis(dd, o, 1)
-            best_m = np.take_along_axis(mm, o, 1)
+            tree = cKDTree(wrap(rec["pos"], box), boxsize=box)
+            for a in range(0, len(q), self.BLOCK):         # bounded (block, 2k) temporaries
+                b = min(a + self.BLOCK, len(q))
+                d, idx = tree.query(q[a:b], k=kk)
+                d, idx = d.reshape(b - a, kk), idx.reshape(b - a, kk)
+                dd = np.concatenate([best_d[a:b], d], axis=1)
+                mm = np.concatenate([best_m[a:b], rec["mass"][idx]], axis=1)
+                o = np.argsort(dd, axis=1, kind="stable")[:, :k]
+                best_d[a:b] = np.take_along_axis(dd, o, 1)
+                best_m[a:b] = np.take_along_axis(mm, o, 1)
+            del tree, rec
         r = np.maximum(best_d[:, -1], 1e-30)
         return best_m.sum(axis=1) / (4.0 / 3.0 * np.pi * r**3)
 
@@ -542,7 +597,7 @@ def position_histograms(path, header, kinds, max_memory_mb=None, progress: str |
     from pesph.analysis.stream import chunk_rows, iter_rows
 
     out = {}
-    rows = chunk_rows(64, max_memory_mb)
+    rows = chunk_rows(160, max_memory_mb)     # raw, float64, wrapped and cell-index copies
     total = sum(header.counts[k] for k in kinds)
     bar = Progress(progress, total) if progress else None
     done = 0
@@ -570,7 +625,8 @@ def snapshot_chunks(path, kind: str, n: int, max_memory_mb=None, progress: Progr
     from pesph.analysis.snapshot_data import CHUNK_BYTES_PER_PARTICLE, load_snapshot
     from pesph.analysis.stream import chunk_rows, iter_rows
 
-    rows = chunk_rows(CHUNK_BYTES_PER_PARTICLE[kind], max_memory_mb)
+    # half the bound: the records built from a chunk come on top
+    rows = chunk_rows(2 * CHUNK_BYTES_PER_PARTICLE[kind], max_memory_mb)
     for a, b in iter_rows(n, rows):
         yield a, load_snapshot(path, kinds=(kind,), select={kind: (a, b)},
                                max_memory_mb=max_memory_mb)

@@ -131,7 +131,7 @@ def _fof_tiled(path, box, b, min_members, max_memory_mb, scratch_dir):
     with T.scratch(scratch_dir) as tmp:
         spill = T.Spill(tmp, dtype)
         T.bin_records(grid, spill, records(), T.Progress(f"particles of {path} to {grid.count} "
-                                                         "tiles", n))
+                                                         "tiles", n), max_memory_mb)
         return T.tiled_fof(grid, spill, link, min_members, velocities=True,
                            what=f"FoF of {path}").catalogue
 
