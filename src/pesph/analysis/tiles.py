@@ -233,9 +233,10 @@ def choose_tiles(hist, box: float, buffer: float, bytes_per_particle: float,
             return TileGrid(box, n, buffer)
         least = need if least is None else min(least, need)
     mb = DEFAULT_MAX_MEMORY_MB if max_memory_mb is None else float(max_memory_mb)
+    need = math.ceil(least / 2**20 * 10) / 10
     raise InputError(f"--max-memory {mb:g} MiB cannot hold one tile of {what} (the fullest "
-                     f"tile with its {buffer:.4g} kpc buffer needs {least / 2**20:.1f} MiB); "
-                     f"give --max-memory {math.ceil(least / 2**20)} or more")
+                     f"tile with its {buffer:.4g} kpc buffer needs {need:g} MiB); "
+                     f"give --max-memory {need:g} or more")
 
 
 def bin_records(grid: TileGrid, spill: Spill, chunks, progress: Progress | None = None,
