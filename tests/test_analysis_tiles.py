@@ -228,3 +228,53 @@ def test_commands_with_a_small_bound_equal_the_whole_snapshot(tmp_path, capsys):
         for key, v in a[group].items():
             if key != "attrs":
                 assert np.allclose(b[group][key], v, rtol=1e-12, atol=0, equal_nan=True), key
+
+
+def test_figures_with_a_small_bound_equal_the_in_memory_ones(tmp_path):
+    from pesph.analysis.figures import make_figure
+
+    path = str(_halo_box(tmp_path))
+    for name in ("smhm", "sfrd"):
+        want = make_figure(name, [path], output=str(tmp_path / f"{name}_whole"))
+        got = make_figure(name, [path], output=str(tmp_path / f"{name}_tiled"), max_memory_mb=3)
+        assert want["files"]
+        a = json.loads((tmp_path / f"{name}_whole" / f"{name}.json").read_text())
+        b = json.loads((tmp_path / f"{name}_tiled" / f"{name}.json").read_text())
+        assert got["files"] and a.keys() == b.keys()
+        flat_a, flat_b = _numbers(a), _numbers(b)
+        assert len(flat_a) == len(flat_b) > 3
+        assert np.allclose(flat_a, flat_b, rtol=1e-12, atol=0, equal_nan=True), name
+        assert not list((tmp_path / f"{name}_tiled").glob(".pesph-tiles-*"))
+
+
+def _numbers(tree) -> np.ndarray:
+    """Every number of a JSON tree, in order."""
+    out = []
+
+    def walk(x):
+        if isinstance(x, dict):
+            for k in sorted(x):
+                walk(x[k])
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+        elif isinstance(x, (int, float)) and not isinstance(x, bool):
+            out.append(float(x))
+        elif x is None:
+            out.append(np.nan)
+
+    walk(tree)
+    return np.array(out)
+
+
+def test_the_most_massive_halo_on_tiles(tmp_path):
+    from pesph.analysis.projection import most_massive_halo_centre
+
+    path = str(_halo_box(tmp_path))
+    want = most_massive_halo_centre(path)
+    got = most_massive_halo_centre(path, max_memory_mb=0.5)        # on tiles
+    box = load_snapshot(path).box
+    off = (got - want + box / 2) % box - box / 2
+    assert np.max(np.abs(off)) < 1e-12 * box
+    corner = (want + box / 2) % box - box / 2          # the 3e12 Msun halo on the corner
+    assert np.linalg.norm(corner) < 0.05 * box

@@ -447,12 +447,12 @@ def _catalogue(groups, snap, pos, mass, vel, is_gas, src, haloes, attrs, info, n
 
 #: bytes per particle of the in-memory galaxy finder with its haloes (the snapshot's arrays,
 #: the trees of all matter and of the gas)
-IN_MEMORY_BYTES = 480
+IN_MEMORY_BYTES = 650
 #: bytes per galaxy particle held in memory (positions, masses, velocities, the slide's tree
 #: and moved positions, gas fields)
 GALAXY_PARTICLE_BYTES = 400
 #: bytes per particle of one unbinding tile (record, tree, wrapped copy)
-UNBIND_TILE_BYTES = 200
+UNBIND_TILE_BYTES = 220
 
 
 def find_galaxies_file(path, tau: float | None = None, min_members: int = 16, haloes=None,

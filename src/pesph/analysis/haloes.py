@@ -258,7 +258,7 @@ def _halo_catalogue(seeds, box, bg, delta, attrs) -> HaloCatalogue:
 
 #: bytes per particle of the in-memory halo finder (the snapshot's arrays of every kind, the
 #: FoF pairs, the trees; measured on the 2x32^3 boxes tiled 2^3, docs/analysis.md)
-IN_MEMORY_BYTES = 420
+IN_MEMORY_BYTES = 600
 #: bytes per particle of one SO tile (record, tree, the sorted copy)
 SO_TILE_BYTES = 260
 

@@ -230,6 +230,10 @@ def most_massive_halo_centre(path, b: float = 0.2, max_memory_mb=None) -> np.nda
     if hd.counts["dm"] == 0:
         raise InputError(f"{path}: no dark matter (PartType1) to find the most massive halo; "
                          "give --centre X,Y,Z or --centre box")
+    from pesph.analysis import tiles as T
+
+    if hd.counts["dm"] * MASSIVE_HALO_BYTES > T.memory_bytes(max_memory_mb):
+        return _most_massive_on_tiles(path, hd, b, max_memory_mb)
     rows = chunk_rows(48, max_memory_mb)
     with open_hdf5(path, "snapshot") as f:       # positions and masses only
         grp = f["PartType1"]
@@ -243,6 +247,51 @@ def most_massive_halo_centre(path, b: float = 0.2, max_memory_mb=None) -> np.nda
     group_mass = np.bincount(labels, weights=mass)
     members = np.flatnonzero(labels == int(np.argmax(group_mass)))
     return _periodic_centre(pos[members], mass[members], snap_box)
+
+
+#: bytes per dark-matter particle of the whole-box search for the most massive halo
+MASSIVE_HALO_BYTES = 80
+
+
+def _most_massive_on_tiles(path, hd, b, max_memory_mb) -> np.ndarray:
+    """:func:`most_massive_halo_centre` on spatial tiles (:mod:`pesph.analysis.tiles`) when the
+    dark matter does not fit the bound: the same group, its centre to round-off."""
+    from pesph.analysis import tiles as T
+    from pesph.analysis.snapshot_data import open_hdf5
+    from pesph.analysis.stream import chunk_rows, iter_rows
+
+    box, n = hd.box, hd.counts["dm"]
+    link = b * (box**3 / n) ** (1.0 / 3.0)
+    hist = T.position_histograms(path, hd, ("dm",), max_memory_mb)["dm"]
+    grid = T.choose_tiles(hist, box, link, T.FOF_TILE_BYTES, max_memory_mb,
+                          f"the FoF of {path}")
+    rows = chunk_rows(2 * 48, max_memory_mb)
+
+    def records(dtype):
+        with open_hdf5(path, "snapshot") as f:
+            grp = f["PartType1"]
+            _need(path, grp, "PartType1", ("Coordinates", "Masses"))
+            for a, c in iter_rows(n, rows):
+                rec = np.zeros(c - a, dtype=dtype)
+                rec["row"] = np.arange(a, c)
+                rec["pos"] = grp["Coordinates"][a:c]
+                rec["pos"] *= hd.length
+                rec["mass"] = grp["Masses"][a:c]
+                rec["mass"] *= hd.mass
+                yield rec
+
+    with T.scratch() as tmp:
+        spill = T.Spill(tmp, T.record_dtype([("mass", np.float64)]))
+        T.bin_records(grid, spill, records(spill.dtype),
+                      T.Progress(f"dark matter of {path} to {grid.count} tiles", n), max_memory_mb)
+        # groups of >= 20 members only (all components would be O(N) summaries)
+        cat = T.tiled_fof(grid, spill, link, min_members=20, what=f"FoF of {path}").catalogue
+    if not len(cat):
+        from pesph.errors import InputError
+
+        raise InputError(f"{path}: no friends-of-friends group of 20 or more dark-matter "
+                         "particles; give --centre X,Y,Z or --centre box")
+    return cat.centre_of_mass[0]
 
 
 def _need(path, grp, name, datasets) -> None:
