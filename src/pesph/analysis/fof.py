@@ -5,7 +5,8 @@ l = b * (V / N)^(1/3), b = 0.2 for halos (DEFW85); groups are the connected comp
 friendship graph. Pairs come from ``scipy.spatial.cKDTree(boxsize=L).query_pairs`` and components
 from ``scipy.sparse.csgraph.connected_components``. Memory is O(number of pairs), which grows
 with clustering; adequate for the 2x32^3 - 2x64^3 CI boxes (for 288^3 at z = 0, expect ~1e8
-pairs, i.e. a few GB).
+pairs, i.e. a few GB). :mod:`pesph.analysis.tiles` finds the same groups on spatial tiles within
+a memory bound.
 
 Positions are comoving (any length unit); masses and velocities are passed through.
 """

@@ -44,6 +44,10 @@ oxygen mass fraction 0.009618, Anders & Grevesse 1989, H19 App. E) when the snap
 oxygen, the centre of mass and velocity; the host halo (the most massive SO halo whose R_vir
 contains the centre), the central (the most massive galaxy of its halo by stellar plus member
 gas mass) and satellites flagged.
+
+:func:`find_galaxies_file` reads a snapshot file within a memory bound: the galaxy particles
+selected by a streamed pass, the unbinding's background and the gas around each galaxy from
+spatial tiles (:mod:`pesph.analysis.tiles`) when the snapshot does not fit; the same galaxies.
 """
 
 from __future__ import annotations

@@ -25,6 +25,10 @@ Algorithm (after Kereš et al. 2005 §2.3 and H19 §5.1, with the centres from F
    of the halo's baryons (gas + stars) inside R_vir; the SFR of its gas.
 
 Overlapping spheres that survive step 4 both count the particles they share.
+
+:func:`find_haloes` works on a snapshot in memory; :func:`find_haloes_file` reads a snapshot
+file within a memory bound, in memory when it fits, otherwise on spatial tiles with a buffer
+(:mod:`pesph.analysis.tiles`), with the same catalogue.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ it lacks instead of guessing.
 
 Only the datasets the analysis needs are read, each in chunks into its final array (the read
 buffers stay within ``max_memory_mb``, :mod:`pesph.analysis.stream`); the catalogue steps hold
-O(N) arrays of the kinds they need. :func:`iter_chunks` streams one kind in row chunks (the
+O(N) arrays of the kinds they need, or run on spatial tiles (:mod:`pesph.analysis.tiles`). :func:`iter_chunks` streams one kind in row chunks (the
 passes that only add up, phases and projections, hold one chunk at a time) and
 :func:`read_header` reads the header alone.
 """
