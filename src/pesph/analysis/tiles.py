@@ -17,7 +17,9 @@ extended region for each n; the smallest n whose fullest region fits the bound i
 
 Friends-of-friends on tiles (:func:`tiled_fof`; Davis et al. 1985): with b >= the linking
 length every link has both particles in the extended region of the tile owning one of them, so
-each local FoF of own + buffer particles finds every link of its own particles. A local
+each local FoF of own + buffer particles finds every link of its own particles (the engine's
+O(N) union-find, friends closer than l; the whole-box FoF's cKDTree pairs take <= l, so the two
+differ only for a pair at exactly one linking length). A local
 component is labelled by its smallest particle row; components that hold overlap particles are
 merged across tiles by a union-find over those particles (a particle seen in two tiles joins
 their two components; scipy's connected components over the labels), as
