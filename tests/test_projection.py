@@ -12,6 +12,7 @@ from scipy import integrate
 
 from analysis_helpers import write_cosmo_snapshot
 from pesph import cli
+from pesph.errors import InputError
 from pesph.analysis.projection import Projector, project_snapshot, projected_kernel
 
 pytest.importorskip("pesph._engine")
@@ -174,9 +175,17 @@ def test_project_snapshot_streams_in_chunks_and_finds_the_halo(tmp_path):
     assert np.allclose(one.centre, clump, atol=5.0)
     assert one.width == pytest.approx(BOX / 16)
     # a bound of 0.01 MiB reads the 6000 particles in chunks of 1024 rows: the same image
-    many = project_snapshot(tmp_path / "s.hdf5", "halo", resolution=96, max_memory_mb=0.01,
-                            progress=False)
+    many = project_snapshot(tmp_path / "s.hdf5", list(one.centre), resolution=96,
+                            max_memory_mb=0.01, zoom=4, progress=False)
     np.testing.assert_allclose(many.surface_density, one.surface_density, rtol=1e-12, atol=0)
+    # 0.5 MiB: the most massive halo found on spatial tiles, the same centre and image
+    tiled = project_snapshot(tmp_path / "s.hdf5", "halo", resolution=96, max_memory_mb=0.5,
+                             progress=False)
+    assert np.allclose(tiled.centre, one.centre, rtol=0, atol=1e-9 * BOX)
+    np.testing.assert_allclose(tiled.surface_density, one.surface_density, rtol=1e-9, atol=0)
+    with pytest.raises(InputError, match="cannot hold one tile"):
+        project_snapshot(tmp_path / "s.hdf5", "halo", resolution=96, max_memory_mb=0.01,
+                         progress=False)
     # the whole box in one image holds the whole gas mass
     whole = project_snapshot(tmp_path / "s.hdf5", "box", resolution=64, progress=False)
     assert whole.mass_in_image == pytest.approx(gas["mass"].sum(), rel=1e-10)
