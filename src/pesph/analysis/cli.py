@@ -28,10 +28,10 @@ def add_catalogue_options(parser) -> None:
                         help="galaxies: SKID linking length and softening in comoving kpc "
                              "(default 0.04 of the mean dark-matter spacing)")
     parser.add_argument("--max-memory", type=float, default=None, metavar="MB",
-                        help="bound of the analysis' memory [MiB] beyond the interpreter "
-                             "(default 256): read buffers; haloes, galaxies and fof on spatial "
-                             "tiles when the snapshot does not fit; power's mesh assignment "
-                             "in chunks")
+                        help="bound of the analysis' memory [MiB] beyond the interpreter: "
+                             "read buffers (default 256); haloes, galaxies and fof on spatial "
+                             "tiles when the snapshot does not fit it (default: half of the "
+                             "available memory); power's mesh assignment in chunks")
     parser.add_argument("--centre", choices=("auto", "potential", "densest"), default="auto",
                         help="haloes, galaxies: halo centre, the potential minimum (needs the "
                              "Potential dataset) or the densest dark-matter particle "
@@ -145,7 +145,9 @@ def register(subparsers) -> None:
     f.add_argument("--output", default=None, help="output directory (default figures_NAME; figures/ for all)")
     f.add_argument("--overwrite", action="store_true", help="replace earlier NAME.json/csv")
     f.add_argument("--max-memory", type=float, default=None, metavar="MB",
-                   help="bound of the streamed snapshot reads [MiB] (default 256)")
+                   help="bound of the analysis' memory [MiB]: streamed reads (default 256), "
+                        "haloes and galaxies on spatial tiles when a snapshot does not fit it "
+                        "(default: half of the available memory)")
     p = f.add_argument_group("projection (H19 Fig. 4)")
     p.add_argument("--centre", default="halo", metavar="C",
                    help="image centre: halo (the most massive FoF halo, default), box (the box "

@@ -213,8 +213,31 @@ def region_counts(hist, box: float, n: int, buffer: float) -> np.ndarray:
     return h
 
 
+def default_memory_mb() -> float:
+    """The finders' bound when ``--max-memory`` is not given: half of the memory the machine has
+    available now (``MemAvailable`` of /proc/meminfo, else the free physical pages), at least
+    the read buffers' default. A box that fits is analysed in memory, as users of the other
+    codes' finders expect (no temporary files, no tiling overhead); ``--max-memory`` bounds it
+    explicitly on a shared node."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = float(line.split()[1]) * 1024.0
+                    break
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = float(os.sysconf("SC_AVPHYS_PAGES")) * float(os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, ValueError, OSError):
+            avail = 0.0
+    return max(DEFAULT_MAX_MEMORY_MB, 0.5 * avail / 2**20)
+
+
 def memory_bytes(max_memory_mb: float | None) -> float:
-    mb = DEFAULT_MAX_MEMORY_MB if max_memory_mb is None else float(max_memory_mb)
+    mb = default_memory_mb() if max_memory_mb is None else float(max_memory_mb)
     if not mb > 0:
         raise InputError(f"--max-memory must be > 0 MiB, got {max_memory_mb!r}")
     return mb * 2**20
@@ -234,7 +257,7 @@ def choose_tiles(hist, box: float, buffer: float, bytes_per_particle: float,
         if need <= budget:
             return TileGrid(box, n, buffer)
         least = need if least is None else min(least, need)
-    mb = DEFAULT_MAX_MEMORY_MB if max_memory_mb is None else float(max_memory_mb)
+    mb = default_memory_mb() if max_memory_mb is None else float(max_memory_mb)
     need = math.ceil(least / 2**20 * 10) / 10
     raise InputError(f"--max-memory {mb:g} MiB cannot hold one tile of {what} (the fullest "
                      f"tile with its {buffer:.4g} kpc buffer needs {need:g} MiB); "
