@@ -113,7 +113,8 @@ def cmd_figure(a) -> int:
     fig, axes = plt.subplots(3, 2, figsize=(9, 10), sharex=True, sharey=True)
     extras = [v for v in VARIANTS if v not in PANELS
               and os.path.exists(os.path.join(a.runs, v, "metrics.json"))]
-    fig_x, axes_x = (plt.subplots(1, len(extras), figsize=(4.5 * len(extras), 3.8), sharey=True,
+    fig_x, axes_x = (plt.subplots(1, len(extras), figsize=(4.5 * len(extras), 3.8), sharex=True,
+                                  sharey=True,
                                   squeeze=False) if extras else (None, None))
     step = 1
 
