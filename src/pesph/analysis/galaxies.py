@@ -562,7 +562,6 @@ def _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups, tau, min_membe
             T.choose_tiles(sum(hists.values()), box, float(radii.max()), UNBIND_TILE_BYTES,
                            max_memory_mb, f"the galaxies of {path}"))
     fields = [("mass", np.float64), ("T", np.float64), ("gas", np.uint8)]
-    offset = {"gas": 0, "dm": hd.counts["gas"], "stars": hd.counts["gas"] + hd.counts["dm"]}
     gpos, gvel, gmass = (np.ascontiguousarray(x, dtype=np.float64) for x in (pos, vel, mass))
     hubble = hd.hubble() / 1e3
     gas_rows = info.rows                      # sorted: the gas galaxy particles' rows
@@ -571,16 +570,12 @@ def _unbind_on_tiles(path, hd, pos, mass, vel, all_index, groups, tau, min_membe
     with T.scratch(scratch_dir) as tmp:
         spill = T.Spill(tmp, T.record_dtype(fields), "bg")
 
+        def fill(rec, kind, s, k):
+            if kind == "gas":
+                rec["T"], rec["gas"] = k.extra["T"], 1
+
         def records():
-            for kind in kinds:
-                for a0, s in T.snapshot_chunks(path, kind, hd.counts[kind], max_memory_mb):
-                    k = getattr(s, kind)
-                    rec = np.zeros(len(k), dtype=spill.dtype)
-                    rec["row"] = offset[kind] + np.arange(a0, a0 + len(k))
-                    rec["pos"], rec["mass"] = k.pos, k.mass
-                    if kind == "gas":
-                        rec["T"], rec["gas"] = k.extra["T"], 1
-                    yield rec
+            return T.kind_records(path, hd, kinds, spill.dtype, max_memory_mb, fill)
 
         T.bin_records(grid, spill, records(), T.Progress(
             f"particles of {path} to {grid.count} tiles", sum(hd.counts[k] for k in kinds)),

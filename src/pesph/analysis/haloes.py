@@ -365,21 +365,17 @@ def _so_on_tiles(path, hd, kinds, grid, centres, m_fof, thr, max_memory_mb, tmp)
 
     box = grid.box
     spill = T.Spill(tmp, T.record_dtype(_SO_FIELDS), "all")
-    offset = {"gas": 0, "dm": hd.counts["gas"], "stars": hd.counts["gas"] + hd.counts["dm"]}
     codes = {"gas": 0, "dm": 1, "stars": 4}
 
+    def fill(rec, kind, s, k):
+        rec["vel"], rec["code"] = k.vel, codes[kind]
+        if kind == "gas":
+            rec["T"] = k.extra.get("T", 0.0)
+            rec["sfr"] = k.extra.get("sfr", 0.0)
+            rec["phase"] = gas_phases(s)
+
     def records():
-        for kind in kinds:
-            for a, s in T.snapshot_chunks(path, kind, hd.counts[kind], max_memory_mb):
-                k = getattr(s, kind)
-                rec = np.zeros(len(k), dtype=spill.dtype)
-                rec["row"] = offset[kind] + np.arange(a, a + len(k))
-                rec["pos"], rec["mass"], rec["vel"], rec["code"] = k.pos, k.mass, k.vel, codes[kind]
-                if kind == "gas":
-                    rec["T"] = k.extra.get("T", 0.0)
-                    rec["sfr"] = k.extra.get("sfr", 0.0)
-                    rec["phase"] = gas_phases(s)
-                yield rec
+        return T.kind_records(path, hd, kinds, spill.dtype, max_memory_mb, fill)
 
     n_all = sum(hd.counts[k] for k in kinds)
     T.bin_records(grid, spill, records(), T.Progress(f"particles of {path} to {grid.count} "

@@ -645,6 +645,23 @@ def position_histograms(path, header, kinds, max_memory_mb=None, progress: str |
     return out
 
 
+def kind_records(path, hd, kinds, dtype, max_memory_mb=None, fill=None):
+    """Records of ``dtype`` for every particle of ``kinds`` (chunk by chunk, as
+    :func:`snapshot_chunks` reads them): ``row`` (the particle's row over the kinds gas, dm,
+    stars of the snapshot, in that order), ``pos`` and ``mass`` set, then ``fill(rec, kind,
+    snapshot_chunk, kind_data)`` for the fields of the caller."""
+    offset = {"gas": 0, "dm": hd.counts["gas"], "stars": hd.counts["gas"] + hd.counts["dm"]}
+    for kind in kinds:
+        for a0, s in snapshot_chunks(path, kind, hd.counts[kind], max_memory_mb):
+            k = getattr(s, kind)
+            rec = np.zeros(len(k), dtype=dtype)
+            rec["row"] = offset[kind] + np.arange(a0, a0 + len(k))
+            rec["pos"], rec["mass"] = k.pos, k.mass
+            if fill is not None:
+                fill(rec, kind, s, k)
+            yield rec
+
+
 def snapshot_chunks(path, kind: str, n: int, max_memory_mb=None, progress: Progress | None = None):
     """(first row, Snapshot holding rows [a, b) of ``kind``) over the whole kind, in chunks
     that :func:`pesph.analysis.snapshot_data.iter_chunks` would use."""
