@@ -501,11 +501,9 @@ def kh_resolved_rates(runs: Mapping[str, Mapping]) -> dict[str, float]:
     carry ``growth_rate_resolved`` (one line per kernel in the amplitude figure)."""
     out = {}
     for r in runs.values():
-        ref = (r.get("series", {}).get("growth_rate_resolved") or {}).get("reference")
-        kernel = str(r.get("scheme_detail", "")).split(",")[1].strip() if "," in str(
-            r.get("scheme_detail", "")) else "kernel"
-        if ref is not None and np.isfinite(ref):
-            out.setdefault(kernel, float(ref))
+        m = r.get("series", {}).get("growth_rate_resolved") or {}
+        if m.get("reference") is not None and np.isfinite(m["reference"]):
+            out.setdefault(m.get("kernel", "kernel"), float(m["reference"]))
     return out
 
 

@@ -304,6 +304,7 @@ def series_metrics(times: Sequence[float], amplitudes: Sequence[float], params: 
             rate, sigma_h, rate / sigma_h - 1.0 if sigma_h > 0 else None, None,
             f"ln A fit vs the linear rate of the interface smoothed by the {kernel} kernel, "
             f"H = {H:.3g} (vortex sheet x {sigma_h / sigma:.3f})")
+        out["growth_rate_resolved"]["kernel"] = kernel
     if mixing is not None:
         out["mixing_final"] = metric(float(mixing[-1]), None, None, None,
                                      "mixed mass fraction at the last time")
