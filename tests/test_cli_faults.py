@@ -6,6 +6,7 @@ no temporary files behind."""
 import errno
 import logging
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -430,3 +431,33 @@ def test_closed_stdout_still_writes_restart_and_reports_on_stderr(tmp_path):
     assert "Traceback" not in err and "BrokenPipeError" not in err
     assert "pesph: interrupted at t = " in err and "restart file written to" in err
     assert (tmp_path / "o" / "restart" / "restart.hdf5").exists()
+
+
+def test_killed_run_continues_from_a_kept_good_state_newer_than_its_restart(tmp_path, caplog):
+    """A run killed outright leaves restart/last_good.hdf5 (a complete, checked state) that may be
+    newer than restart.hdf5; --restart continues from the newer one (starting would overwrite
+    it), and the result is the run that was never stopped, bit for bit."""
+    p = small_run(tmp_path, TimeIntegration={"time_end": 0.05})
+    whole = Simulation(p, tmp_path / "whole", threads=1)
+    whole.run()
+    out = tmp_path / "o"
+    Simulation(p, out, threads=1).run(max_steps=3)
+    rdir = out / "restart"
+    older = rdir / "older.hdf5"
+    shutil.copyfile(rdir / "restart.hdf5", older)
+    Simulation(None, out, threads=1, restart=True).run(max_steps=4)
+    newest = read_restart(rdir / "restart.hdf5").meta["step"]
+    assert newest > 3
+    # As a SIGKILL leaves it: the newest state is only the kept good one.
+    os.replace(rdir / "restart.hdf5", rdir / "last_good.hdf5")
+    for f in rdir.glob("restart.hdf5*"):
+        f.unlink()
+    os.replace(older, rdir / "restart.hdf5")
+    assert read_restart(rdir / "restart.hdf5").meta["step"] == 3
+    with caplog.at_level(logging.INFO, logger="pesph"):
+        sim = Simulation(None, out, threads=1, restart=True)
+    assert f"last_good.hdf5 (step {newest}) is newer than" in caplog.text
+    sim.run()
+    for name in ("pos", "vel", "entropy", "h"):
+        np.testing.assert_array_equal(getattr(sim.engine, name), getattr(whole.engine, name))
+    assert sim.engine.step_count == whole.engine.step_count

@@ -280,6 +280,22 @@ class Simulation:
             raise InputError(f"{self.output_dir}: no readable restart file in "
                              f"{self.output_dir / 'restart'}; run without --restart first")
         self._restart_data = read_restart(path)
+        # A run killed outright (SIGKILL, a lost node, a session's end) leaves its kept last good
+        # state (Restarts.keep_good_state), a complete restart file, possibly newer than the
+        # restart file: continue from the newer one, since starting would overwrite it.
+        good = self.output_dir / "restart" / GOOD_STATE_NAME
+        if good.exists():
+            try:
+                kept = read_restart(good)
+            except InputError as exc:
+                log.warning("%s; continuing from %s", exc, path)
+            else:
+                if int(kept.meta.get("step", -1)) > int(self._restart_data.meta.get("step", -1)):
+                    log.info("%s (step %d) is newer than %s (step %d): continuing from it",
+                             good, int(kept.meta["step"]), path,
+                             int(self._restart_data.meta.get("step", -1)))
+                    self._restart_data, path = kept, good
+                del kept
         self.restart_path = path
         import yaml
 
