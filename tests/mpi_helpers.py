@@ -48,3 +48,25 @@ def run_mpi(n: int, script: str, *args, timeout: float = 240.0) -> str:
     if proc.returncode != 0:
         pytest.fail(f"{' '.join(cmd)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
     return proc.stdout
+
+
+def pesph(ranks: int | None, *args, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    """`pesph ARGS` on `ranks` MPI ranks (None: without mpiexec), one OpenMP thread each."""
+    cmd = [sys.executable, "-m", "pesph.cli", *map(str, args)]
+    if ranks is not None:
+        cmd = [mpiexec(), "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=mpi_env())
+
+
+def run_ok(ranks: int | None, *args) -> subprocess.CompletedProcess:
+    proc = pesph(ranks, *args)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def one_error_line(proc) -> str:
+    """The run failed with exactly one error line (rank 0's) and no traceback."""
+    lines = [x for x in proc.stderr.splitlines() if x.startswith("pesph: error")]
+    assert proc.returncode != 0 and len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]

@@ -183,13 +183,15 @@ def test_distributed_step_on_one_rank_matches_the_serial_step():
     assert "exchange" in b.timings()
 
 
-def test_distributed_step_refuses_gravity_which_does_not_cross_domains_yet():
+def test_distributed_step_refuses_gravity_without_the_treepm_cut():
+    """Tree gravity with open boundaries has no cut-off radius for the halo of ghosts: refused
+    (periodic TreePM crosses domains: tests/test_parallel_gravity.py)."""
     from engine_helpers import engine, lattice, params
 
     e = engine(params("density-entropy", "cubic", 32, periodic=False, limiter=False,
                       Gravity={"enabled": True}),
                lattice(4))
-    with pytest.raises(ValueError, match="gravity does not cross domains"):
+    with pytest.raises(ValueError, match="gravity crosses domains only as TreePM"):
         e.set_exchange(lambda eng, stage, value: value)
     with pytest.raises(RuntimeError, match="only used by a distributed step"):
         e.import_particles(e.export_particles(np.arange(2, dtype=np.uint32)), ghost=True)

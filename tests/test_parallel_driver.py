@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from frontend_helpers import params_file
-from mpi_helpers import SCRIPTS, mpi_env, mpiexec, needs_mpi
+from mpi_helpers import SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph, run_ok
 from pesph.io import write_ic
 
 pytestmark = needs_mpi
@@ -47,18 +47,6 @@ def sedov_params(tmp_path: Path, name: str = "params.yml", **sections) -> Path:
     return params_file(tmp_path, "ic.hdf5", name=name, **base)
 
 
-def pesph(ranks: int | None, *args, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    """`pesph ARGS` on `ranks` MPI ranks (None: without mpiexec)."""
-    cmd = [sys.executable, "-m", "pesph.cli", *map(str, args)]
-    if ranks is not None:
-        cmd = [mpiexec(), "-n", str(ranks), *cmd]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=mpi_env())
-
-
-def run_ok(ranks, *args) -> subprocess.CompletedProcess:
-    proc = pesph(ranks, *args)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return proc
 
 
 def script(ranks: int, *args, timeout: float = 240.0) -> subprocess.CompletedProcess:
@@ -189,26 +177,22 @@ def test_restart_on_another_rank_count_continues_bit_for_bit(case, tmp_path):
         assert np.abs(got[k] - ref[k]).max() <= 1e-9 * np.abs(ref[k]).max(), k
 
 
-def _one_error_line(proc) -> str:
-    """The run failed with exactly one error line (rank 0's) and no traceback."""
-    lines = [x for x in proc.stderr.splitlines() if x.startswith("pesph: error")]
-    assert proc.returncode != 0 and len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr, proc.stderr
-    return lines[0]
-
 
 def test_more_ranks_than_the_problem_can_use_is_refused(case, tmp_path):
     p = sedov_params(case, "many.yml", Kernel={"n_ngb": 1000})
     proc = pesph(2, "run", p, "-o", tmp_path / "out")
-    line = _one_error_line(proc)
+    line = one_error_line(proc)
     assert "1728 gas particles cannot be split over 2 MPI ranks" in line
     assert "use at most 1 ranks" in line and not (tmp_path / "out" / "statistics.csv").exists()
 
 
-def test_gravity_runs_on_several_ranks_are_refused_with_one_line(case, tmp_path):
-    p = sedov_params(case, "gravity.yml", Gravity={"enabled": True, "softening_gas": 0.01})
-    line = _one_error_line(pesph(2, "run", p, "-o", tmp_path / "out"))
-    assert "gravity does not cross domains yet" in line
+def test_gravity_with_open_boundaries_on_several_ranks_is_refused_with_one_line(case, tmp_path):
+    """Gravity crosses domains only as TreePM (periodic); a tree force without the cut-off would
+    need every domain's multipoles (tests/test_parallel_gravity.py runs TreePM)."""
+    p = sedov_params(case, "gravity.yml", Gravity={"enabled": True, "softening_gas": 0.01},
+                     InitialConditions={"periodic": False})
+    line = one_error_line(pesph(2, "run", p, "-o", tmp_path / "out"))
+    assert "gravity crosses domains only as TreePM in a periodic box" in line
 
 
 def test_multi_file_ics_on_several_ranks_and_a_mismatched_set(case, tmp_path):
@@ -237,7 +221,7 @@ def test_multi_file_ics_on_several_ranks_and_a_mismatched_set(case, tmp_path):
              "ParticleIDs": data["ids"][:10]}
     write_snapshot(tmp_path / "set.1.hdf5", other, {"BoxSize": 1.0, "NumFilesPerSnapshot": 2},
                    total_counts=np.array([20, 0, 0, 0, 0, 0], dtype=np.uint64), overwrite=True)
-    line = _one_error_line(pesph(2, "run", p, "-o", tmp_path / "bad"))
+    line = one_error_line(pesph(2, "run", p, "-o", tmp_path / "bad"))
     assert "set.1.hdf5: its header does not match" in line
 
 

@@ -1,7 +1,8 @@
-// The distributed step (docs/mpi.md): the density and force loops of a domain's active gas run
-// over its own particles plus ghosts, copies of the other domains' particles within reach, which
-// the Python layer (pesph.parallel.step) imports at the exchange points of the step. The pair
-// loops gather into the active particle only, so nothing is sent back after the force loop.
+// The distributed step (docs/mpi.md): the density and force loops of a domain's active gas, and
+// the short-range tree gravity of its active particles, run over its own particles plus ghosts,
+// copies of the other domains' particles within reach (the SPH kernel support; r_cut of TreePM),
+// which the Python layer (pesph.parallel.step) imports at the exchange points of the step. The
+// pair loops and the tree walk gather into the active particle only, so nothing is sent back.
 #include <chrono>
 #include <stdexcept>
 
@@ -10,8 +11,13 @@
 namespace pesph {
 
 void Engine::set_exchange(ExchangeFn fn) {
-  if (fn && prm.gravity.enabled)
-    throw std::invalid_argument("distributed step: gravity does not cross domains yet (docs/mpi.md)");
+  // TreePM crosses domains: the tree force vanishes beyond r_cut, so the ghosts within r_cut of a
+  // domain (pesph.parallel.step imports them, every type) complete its tree walk, and the PM mesh
+  // is summed over the ranks (pesph.cosmology.pm_coupling). A tree force without that cut (open
+  // boundaries) would need every other domain's multipoles: not built.
+  if (fn && prm.gravity.enabled && !prm.gravity.long_range)
+    throw std::invalid_argument("distributed step: gravity crosses domains only as TreePM in a "
+                                "periodic box (docs/mpi.md)");
   exchange_ = std::move(fn);
   if (exchange_ && !p.has_ghosts) {
     p.has_ghosts = true;

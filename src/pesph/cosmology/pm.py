@@ -255,14 +255,20 @@ class PMSolver:
         acc, phi, last = self._acc_mesh(rho)
         return (np.moveaxis(acc, -1, 0) if last else acc), phi
 
-    def accelerations(self, pos, mass, return_potential: bool = False):
+    def accelerations(self, pos, mass, return_potential: bool = False, mesh_sum=None):
         """Long-range comoving accelerations -grad phi_long at the particles, shape (N, 3).
 
         With ``return_potential`` also the CIC-interpolated long-range potential at the particles
         (which includes the particle's own smoothed self-potential, as in GADGET).
+
+        ``mesh_sum``: in a run across domains, a function that replaces the density mesh of this
+        rank's particles, in place, by the sum over every rank's (an ``Allreduce``): each rank
+        then solves the whole mesh and interpolates to its own particles.
         """
         t0 = time.perf_counter()
         rho = self.assign(pos, mass)
+        if mesh_sum is not None:
+            mesh_sum(rho)
         self.timers["assign"] += time.perf_counter() - t0
         acc_mesh, phi, last = self._acc_mesh(rho)
         t0 = time.perf_counter()

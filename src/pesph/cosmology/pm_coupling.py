@@ -70,9 +70,21 @@ class LongRangeGravity(SubgridModule):
     def after_forces(self, engine) -> None:
         self(engine)
 
+    #: In a run across domains (pesph.parallel.run): sums the density meshes of every rank in
+    #: place; each rank assigns its own particles, not its ghosts (copies of other ranks'
+    #: particles), and gets the force on its own. None on one rank.
+    mesh_sum = None
+
     def _apply(self, engine) -> None:
         t0 = _time.perf_counter()
-        acc = self.solver.accelerations(np.asarray(engine.pos), np.asarray(engine.mass))
+        pos, mass = np.asarray(engine.pos), np.asarray(engine.mass)
+        if self.mesh_sum is None:
+            acc = self.solver.accelerations(pos, mass)
+        else:
+            ghost = np.asarray(engine.ghost)
+            own = np.flatnonzero(ghost == 0) if len(ghost) == len(pos) else np.arange(len(pos))
+            acc = np.zeros((len(pos), 3))
+            acc[own] = self.solver.accelerations(pos[own], mass[own], mesh_sum=self.mesh_sum)
         engine.set_long_range_acc(np.ascontiguousarray(acc, dtype=np.float64))
         self.calls += 1
         self.seconds += _time.perf_counter() - t0

@@ -21,11 +21,14 @@ def _box_distance(pos, corner, side, box):
     return np.sqrt((d * d).sum(axis=1))
 
 
-def export_targets(pos, radius, decomposition, rank: int, box_size: float | None = None):
+def export_targets(pos, radius, decomposition, rank: int, box_size: float | None = None,
+                   leaves=None):
     """(particle index, domain) pairs: particle i of this rank lies within ``radius`` (scalar or
     per particle) of a cube of domain d != rank. Sorted by domain, then index; each pair once.
 
     ``box_size``: periodic box side (the decomposition's cube must then be [0, box_size)^3).
+    ``leaves``: optional boolean mask over the decomposition's cubes; only the flagged cubes of
+    other domains are targets (e.g. those that hold active particles).
     """
     pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
     n = len(pos)
@@ -38,7 +41,8 @@ def export_targets(pos, radius, decomposition, rank: int, box_size: float | None
     rel = pos - corner[own]
     inner = np.minimum(rel, side[own, None] - rel).min(axis=1)
     cand = np.flatnonzero(inner < radius)
-    remote = np.flatnonzero(dec.domain != rank)
+    remote = np.flatnonzero((dec.domain != rank) if leaves is None
+                            else (dec.domain != rank) & np.asarray(leaves, dtype=bool))
     if len(cand) == 0 or len(remote) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     # One ball query per remote leaf over a tree of the candidates (few leaves, many particles

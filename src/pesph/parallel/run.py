@@ -25,7 +25,9 @@ What differs from a run on one rank (docs/mpi.md, "The run driver"):
   failure on one rank prints ``pesph: error: rank R of N failed: ...`` and aborts every rank
   (``MPI_Abort``), leaving the last complete restart set in place.
 
-Not yet across domains (refused with one line): gravity, and the subgrid modules.
+Gravity crosses domains as TreePM in a periodic box (ghosts within the tree's cut-off r_cut, the
+PM mesh summed over the ranks). Not yet across domains (refused with one line): gravity with open
+boundaries, and the subgrid modules other than the PM.
 """
 
 from __future__ import annotations
@@ -200,20 +202,42 @@ class DistributedSimulation(Simulation):
         return rset.merge_states(states, template), False
 
     # ------------------------------------------------------------------ the engine
+    #: subgrid modules that run across domains: the PM half of TreePM (its mesh summed over the
+    #: ranks). The others keep per-rank state that does not yet migrate or reduce.
+    DISTRIBUTED_MODULES = ("long_range_gravity",)
+
     def _build_modules(self, setup, states) -> None:
         super()._build_modules(setup, states)
-        if self.modules:
-            names = ", ".join(m.name for m in self.modules)
-            raise ConfigError(f"{self.config.source}: the subgrid modules ({names}) do not run "
-                              f"across domains yet (docs/mpi.md); run on one rank (started on "
-                              f"{self.size} MPI ranks)")
+        other = [m.name for m in self.modules if m.name not in self.DISTRIBUTED_MODULES]
+        if other:
+            raise ConfigError(f"{self.config.source}: the subgrid modules ({', '.join(other)}) do "
+                              f"not run across domains yet (docs/mpi.md); run on one rank "
+                              f"(started on {self.size} MPI ranks)")
+
+    def _modules_across_domains(self) -> None:
+        """Once the engine holds only this rank's domain (not before: the initial state is
+        computed on every particle, on every rank, as the serial run does), the PM sums its
+        density mesh over the ranks."""
+        for m in self.modules:
+            if m.name == "long_range_gravity" and self.size > 1:
+                m.mesh_sum = self._mesh_sum
+
+    def _mesh_sum(self, mesh: np.ndarray) -> None:
+        """Replace this rank's PM density mesh by the sum over the ranks, in place."""
+        from mpi4py import MPI
+
+        t0 = _time.perf_counter()
+        self.comm.Allreduce(MPI.IN_PLACE, mesh, op=MPI.SUM)
+        if self.step_exchange is not None:
+            self.step_exchange.seconds += _time.perf_counter() - t0
+            TRAFFIC["pm_mesh"] += mesh.nbytes  # about what an Allreduce sends per rank
 
     def _check_supported(self) -> None:
         cfg = self.config
-        if cfg.Gravity.enabled:
-            raise ConfigError(f"{cfg.source}: Gravity.enabled: gravity does not cross domains yet "
-                              f"(docs/mpi.md); run self-gravitating problems on one rank with "
-                              f"OpenMP threads (started on {self.size} MPI ranks)")
+        if cfg.Gravity.enabled and not cfg.InitialConditions.periodic:
+            raise ConfigError(f"{cfg.source}: Gravity.enabled with open boundaries: gravity crosses "
+                              f"domains only as TreePM in a periodic box (docs/mpi.md); run it on "
+                              f"one rank with OpenMP threads (started on {self.size} MPI ranks)")
         if cfg.InitialConditions.periodic and self._box is not None and \
                 len({float(b) for b in self._box}) != 1:
             raise ConfigError(f"{cfg.source}: InitialConditions.box_size {self._box}: runs on "
@@ -269,6 +293,7 @@ class DistributedSimulation(Simulation):
         self._check_supported()
         self.step_exchange = self._distribute(
             lambda: distribute(self.comm, engine, self._cubic_box(), par.halo_margin, par.memory_cap))
+        self._modules_across_domains()
         if self.rank == 0:
             counts = self.step_exchange.dec.count_per_domain()
             log.info("%d domains on the Morton curve: %d-%d particles each", self.size,
@@ -308,6 +333,7 @@ class DistributedSimulation(Simulation):
         except (ValueError, KeyError, TypeError) as exc:
             raise InputError(f"{where}: the engine cannot restore this restart set: {exc}") from None
         del state
+        self._attach_modules(engine, states)
         self._next_output = int(meta.get("next_output", 0))
         self._e0 = meta.get("e0")
         self._wall_before = float(meta.get("wall_seconds", 0.0))
@@ -323,6 +349,7 @@ class DistributedSimulation(Simulation):
         step = DomainStep(self.comm, dec, self._cubic_box(), par.halo_margin)
         self._distribute(lambda: engine.set_exchange(step))
         self.step_exchange = step
+        self._modules_across_domains()
         if self.rank == 0:
             how = "the same domains" if same else f"domains cut again for {self.size} ranks"
             log.info("restarted from %s (%d rank%s) at t = %g, step %d, %s", where,

@@ -42,7 +42,7 @@ import numpy as np
 from pesph.parallel.comm import SerialComm, is_serial
 from pesph.parallel.decomposition import decompose
 from pesph.parallel.exchange import TRAFFIC, alltoallv, migrate
-from pesph.parallel.ghosts import export_targets
+from pesph.parallel.ghosts import _keys, export_targets
 
 SYNC_TICK, IMPORT_GHOSTS, CHECK_GHOSTS, UPDATE_GHOSTS = 0, 1, 2, 3
 LIMITER_BEGIN, LIMITER_SUM, LIMITER_LIMITS, LIMITER_ROUND = 4, 5, 6, 7
@@ -136,26 +136,49 @@ class DomainStep:
 
     def _import(self) -> int:
         e = self.engine
-        dest = self.dec.domain_of_positions(self._positions())
-        if self._sum(np.count_nonzero(dest != self.rank)):
+        leaf = self.dec.leaf_of(_keys(self.dec, self._positions()))
+        dest = self.dec.domain[leaf]
+        migrated = self._sum(np.count_nonzero(dest != self.rank)) > 0
+        if migrated:
             self.n_migrated += migrate(self.comm, e, dest)["sent"]
         gas = np.asarray(e.type) == 0
         h = np.asarray(e.h)
-        act = gas & (np.asarray(e.active) != 0)
+        active = np.asarray(e.active) != 0
+        act = gas & active
         local = self.margin * float(h[act].max()) if act.any() else 0.0
+        g_par = e.params.gravity
+        r_cut = g_par.r_cut_factor * g_par.r_split if g_par.enabled and g_par.long_range else 0.0
+        if migrated:  # the rows changed
+            leaf = self.dec.leaf_of(_keys(self.dec, self._positions()))
         self.reach = np.asarray(self.comm.allgather(local), dtype=np.float64)
         reach_max = float(self.reach.max())
-        if reach_max == 0.0:  # no active gas anywhere: no SPH loop runs, no limiter source
-            self.sent_ids, self.sent_dest = np.zeros(0, dtype=np.uint64), np.zeros(0, dtype=np.int64)
-            self.ghost_ids, self.ghost_owner = self.sent_ids, self.sent_dest
-            return 0
-        g = np.flatnonzero(gas)
-        radius = np.maximum(reach_max, self.margin * h[g])
-        k, dom = export_targets(self._positions()[g], radius, self.dec, self.rank, self.box)
-        # Domains without active gas need no ghosts for the SPH loops; with the limiter they do:
-        # a particle the cascade wakes there must see its neighbours on other domains.
-        keep = (self.reach[dom] > 0) | bool(e.params.time_integration.limiter)
-        idx, dom = g[k[keep]].astype(np.uint32), dom[keep]
+        pos = self._positions()
+        n = len(pos)
+        codes = []  # dom * n + particle index of every (particle, domain) export
+        if reach_max > 0.0:  # some active gas: the SPH loops' neighbours (else no SPH loop runs)
+            g = np.flatnonzero(gas)
+            radius = np.maximum(reach_max, self.margin * h[g])
+            k, dom = export_targets(pos[g], radius, self.dec, self.rank, self.box)
+            # Domains without active gas need no ghosts for the SPH loops; with the limiter they
+            # do: a particle the cascade wakes there must see its neighbours on other domains.
+            keep = (self.reach[dom] > 0) | bool(e.params.time_integration.limiter)
+            codes.append(dom[keep] * n + g[k[keep]])
+        if r_cut > 0.0:
+            # TreePM: the short-range tree force of an active particle vanishes beyond r_cut
+            # (Springel 2005 eq. 21 with GADGET's cut), so every particle, of every type, within
+            # r_cut of a cube that holds active particles completes the tree walks of its
+            # domain (the limiter's wake-ups leave gravity unchanged: no cascade to cover).
+            stepping = np.zeros(len(self.dec.domain), dtype=bool)
+            stepping[leaf[active]] = True
+            if not is_serial(self.comm):
+                from mpi4py import MPI
+
+                self.comm.Allreduce(MPI.IN_PLACE, stepping, op=MPI.LOR)
+            if stepping.any():
+                k, dom = export_targets(pos, r_cut, self.dec, self.rank, self.box, leaves=stepping)
+                codes.append(dom * n + k)
+        code = np.unique(np.concatenate(codes)) if codes else np.zeros(0, dtype=np.int64)
+        idx, dom = (code % max(n, 1)).astype(np.uint32), code // max(n, 1)
         rows = e.export_particles(idx)
         rows["_owner"] = np.full(len(idx), self.rank, dtype=np.int64)
         got = alltoallv(self.comm, rows, dom, purpose="ghosts")

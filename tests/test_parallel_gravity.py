@@ -1,0 +1,177 @@
+"""TreePM gravity across domains (docs/mpi.md, "Gravity"): `mpiexec -n N pesph run` of a 2 x 8^3
+comoving box (gas and dark matter, adiabatic, z = 49 to 19) against the serial run, a restart set
+continued on other rank counts, and the configurations that still run only on one rank.
+
+With every tree node opened (Gravity.err_tol_force_acc = 1e-12, opening_angle = 0.01) the short-
+range force is the pair sum within r_cut, whatever the tree: the runs then agree with the serial
+run to round-off (the PM mesh is summed over the ranks in another order; the neighbour sums run
+over another tree), and a particle missing from a domain's halo changes its neighbours' forces at
+~1e-3 of the largest. Bound: 1e-9 of each field's largest value, as for hydrodynamics
+(tests/test_parallel_driver.py). Skipped without mpi4py and mpiexec."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from mpi_helpers import SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph, run_ok
+
+pytestmark = needs_mpi
+
+EXACT = {"err_tol_force_acc": 1.0e-12, "opening_angle": 0.01}
+
+
+
+
+def box_params(d: Path, name: str, gravity=None, **sections) -> Path:
+    params = {"InitialConditions": {"file": "ics.hdf5", "periodic": True},
+              "Hydro": {"preset": "desph"},
+              "TimeIntegration": {"time_end": 0.05},
+              "Gravity": {"enabled": True, "softening_gas": 20.0, "softening_dm": 20.0,
+                          **(gravity or {})},
+              "Cosmology": {"enabled": True, "Omega_m": 0.3, "Omega_L": 0.7, "Omega_b": 0.045,
+                            "h": 0.7},
+              "Snapshots": {"redshifts": [29.0, 19.0]},
+              "Statistics": {"every_n_steps": 1},
+              "Restarts": {"every_wall_minutes": 0}}
+    for k, v in sections.items():
+        params.setdefault(k, {}).update(v)
+    path = d / name
+    path.write_text(yaml.safe_dump(params))
+    return path
+
+
+def snapshot(directory: Path, index: int) -> dict:
+    """Every dataset of gas and dark matter in snapshot `index` (one file or a set), ID order."""
+    files = sorted(Path(directory).glob(f"snapshot_{index:04d}*.hdf5"))
+    assert files, f"no snapshot {index} in {directory}"
+    parts: dict = {}
+    for path in files:
+        with h5py.File(path, "r") as f:
+            for pt in ("PartType0", "PartType1"):
+                if pt in f:
+                    for k in f[pt]:
+                        parts.setdefault((pt, k), []).append(f[pt][k][()])
+    out = {k: np.concatenate(v) for k, v in parts.items()}
+    res = {}
+    for pt in ("PartType0", "PartType1"):
+        order = np.argsort(out[(pt, "ParticleIDs")])
+        res.update({k: v[order] for k, v in out.items() if k[0] == pt})
+    return res
+
+
+def assert_close(ref_dir: Path, got_dir: Path, index: int = 1, bound: float = 1e-9) -> None:
+    ref, got = snapshot(ref_dir, index), snapshot(got_dir, index)
+    assert ref.keys() == got.keys()
+    np.testing.assert_array_equal(ref[("PartType1", "ParticleIDs")],
+                                  got[("PartType1", "ParticleIDs")])
+    for k in [("PartType0", f) for f in ("Coordinates", "Velocities", "Entropies", "Density",
+                                         "Accelerations", "SmoothingLength")] + \
+            [("PartType1", f) for f in ("Coordinates", "Velocities")]:
+        scale = np.abs(ref[k]).max()
+        assert np.abs(got[k] - ref[k]).max() <= bound * scale, k
+
+
+@pytest.fixture(scope="module")
+def box(tmp_path_factory):
+    """The IC file, and the serial and 2-rank runs with every tree node opened."""
+    from pesph.cli import main
+
+    d = tmp_path_factory.mktemp("cosmo")
+    assert main(["ic", "cosmo", "--box", "4", "--n", "8", "--gas", "--z-start", "49",
+                 "--power-model", "eh98", "--seed", "3", "--output", str(d / "ics.hdf5")]) in (0, None)
+    p = box_params(d, "exact.yml", EXACT)
+    run_ok(None, "run", p, "-o", d / "serial")
+    proc = run_ok(2, "run", p, "-o", d / "r2")
+    assert "2 domains on the Morton curve" in proc.stderr and "TreePM" in proc.stderr
+    return d
+
+
+def test_treepm_on_2_and_3_ranks_agrees_with_serial(box, tmp_path):
+    """Gas and dark matter after 64 steps (every particle active, 2 PM steps) on 2 ranks, and on
+    3 ranks repartitioned every 4 steps, agree with the serial run to round-off; mass and
+    momentum as the serial run's."""
+    q = box_params(box, "exact3.yml", EXACT,
+                   Parallel={"imbalance_threshold": 1.0, "check_every_n_steps": 4})
+    proc = run_ok(3, "run", q, "-o", tmp_path / "r3")
+    assert "repartitioned" in proc.stderr
+    for d in (box / "r2", tmp_path / "r3"):
+        assert_close(box / "serial", d)
+        ref = np.genfromtxt(box / "serial" / "statistics.csv", delimiter=",", names=True)
+        got = np.genfromtxt(d / "statistics.csv", delimiter=",", names=True)
+        assert len(ref) == len(got) == 65
+        np.testing.assert_array_equal(ref["step"], got["step"])
+        np.testing.assert_allclose(got["mass"], ref["mass"], rtol=1e-12)  # N eps: sum order
+        np.testing.assert_allclose(got["kinetic"], ref["kinetic"], rtol=1e-9)
+        p_scale = np.abs(ref["px"]).max() + np.abs(ref["kinetic"]).max() ** 0.5
+        for c in ("px", "py", "pz"):
+            assert np.abs(got[c] - ref[c]).max() <= 1e-9 * p_scale, c
+    summary = json.loads((box / "r2" / "timings_summary.json").read_text())
+    assert summary["ranks"] == 2
+
+
+def test_treepm_restart_set_continues_on_other_rank_counts(box, tmp_path):
+    """A 2-rank run stopped after 20 steps continues on 3 ranks and on one rank to the end of the
+    uninterrupted run (round-off: the mesh sums over other rank counts)."""
+    import shutil
+
+    p = box / "exact.yml"
+    cmd = [mpiexec(), "-n", "2", sys.executable, str(SCRIPTS / "driver_steps.py"), str(p),
+           str(tmp_path / "stopped"), "20"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=mpi_env())
+    assert proc.returncode == 0 and "driver interrupted at step 20" in proc.stdout, proc.stderr
+    for ranks, name in ((3, "to3"), (None, "to1")):
+        shutil.copytree(tmp_path / "stopped", tmp_path / name)
+        proc = run_ok(ranks, "run", "-o", tmp_path / name, "--restart")
+        assert "restarted from" in proc.stderr
+        assert_close(box / "r2", tmp_path / name)
+
+
+def test_treepm_with_a_hierarchy_of_time_steps(box, tmp_path):
+    """Eight gas particles near the box centre made 10^9 times hotter: they and their neighbours
+    (the limiter) take short steps while the rest waits, so most steps have few active particles
+    and the gravity ghosts are those within r_cut of the cubes holding them. Against serial to
+    round-off, as above."""
+    import shutil
+
+    ic = tmp_path / "ics.hdf5"
+    shutil.copyfile(box / "ics.hdf5", ic)
+    with h5py.File(ic, "r+") as f:
+        g = f["PartType0"]
+        pos = g["Coordinates"][()]
+        box_size = float(np.atleast_1d(f["Header"].attrs["BoxSize"])[0])
+        hot = np.argsort(np.sum((pos - 0.5 * box_size) ** 2, axis=1), kind="stable")[:8]
+        u = g["InternalEnergy"][()]
+        u[hot] *= 1e9
+        g["InternalEnergy"][...] = u
+    p = box_params(tmp_path, "hot.yml", EXACT, TimeIntegration={"time_end": 0.025})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    run_ok(2, "run", p, "-o", tmp_path / "r2")
+    stats = np.genfromtxt(tmp_path / "serial" / "timings.csv", delimiter=",", names=True)
+    n_gas_dm = 2 * 8**3
+    assert np.count_nonzero(stats["n_active"] < n_gas_dm // 4) > len(stats) // 2
+    assert_close(tmp_path / "serial", tmp_path / "r2", index=0)  # the final snapshot, z = 39
+
+
+def test_treepm_with_the_default_opening_criterion(box, tmp_path):
+    """With GADGET's relative criterion (err_tol 0.005) the domains' trees differ from the serial
+    tree, so the forces differ within the criterion's error; over the run the fields stay within
+    1e-3 of the serial run's largest value (a lost PM contribution or a missing halo is 1e-2)."""
+    p = box_params(box, "default.yml")
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    run_ok(2, "run", p, "-o", tmp_path / "r2")
+    assert_close(tmp_path / "serial", tmp_path / "r2", bound=1e-3)
+
+
+
+def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
+    cooling = box_params(box, "cooling.yml", Cooling={"enabled": True})
+    line = one_error_line(pesph(2, "run", cooling, "-o", tmp_path / "c"))
+    assert "the subgrid modules (" in line and "do not run across domains yet" in line
+    assert "long_range_gravity" not in line
+    assert not (tmp_path / "c" / "statistics.csv").exists()
