@@ -70,3 +70,27 @@ def one_error_line(proc) -> str:
     assert proc.returncode != 0 and len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
     return lines[0]
+
+
+def read_snapshot(directory, index: int, types=("PartType0",)) -> dict:
+    """Every dataset of the particle types ``types`` in snapshot ``index`` of ``directory`` (one
+    file or a multi-file set), each type in ID order, keyed by (type, dataset)."""
+    import h5py
+    import numpy as np
+
+    files = sorted(Path(directory).glob(f"snapshot_{index:04d}*.hdf5"))
+    assert files, f"no snapshot {index} in {directory}"
+    parts: dict = {}
+    for path in files:
+        with h5py.File(path, "r") as f:
+            for pt in types:
+                if pt in f:
+                    for k in f[pt]:
+                        parts.setdefault((pt, k), []).append(f[pt][k][()])
+    out = {k: np.concatenate(v) for k, v in parts.items()}
+    res = {}
+    for pt in types:
+        if (pt, "ParticleIDs") in out:
+            order = np.argsort(out[(pt, "ParticleIDs")])
+            res.update({k: v[order] for k, v in out.items() if k[0] == pt})
+    return res

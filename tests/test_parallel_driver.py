@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from frontend_helpers import params_file
-from mpi_helpers import SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph, run_ok
+from mpi_helpers import (SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph,
+                         read_snapshot, run_ok)
 from pesph.io import write_ic
 
 pytestmark = needs_mpi
@@ -57,16 +58,7 @@ def script(ranks: int, *args, timeout: float = 240.0) -> subprocess.CompletedPro
 
 def snapshot(directory: Path, index: int) -> dict:
     """Every gas dataset of snapshot `index` (one file or a multi-file set), in ID order."""
-    files = sorted(Path(directory).glob(f"snapshot_{index:04d}*.hdf5"))
-    assert files, f"no snapshot {index} in {directory}"
-    parts: dict = {}
-    for path in files:
-        with h5py.File(path, "r") as f:
-            for k in f["PartType0"]:
-                parts.setdefault(k, []).append(f["PartType0"][k][()])
-    out = {k: np.concatenate(v) for k, v in parts.items()}
-    order = np.argsort(out["ParticleIDs"])
-    return {k: v[order] for k, v in out.items()}
+    return {k: v for (_, k), v in read_snapshot(directory, index).items()}
 
 
 def statistics(directory: Path) -> np.ndarray:

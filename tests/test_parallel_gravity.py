@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mpi_helpers import SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph, run_ok
+from mpi_helpers import (SCRIPTS, mpi_env, mpiexec, needs_mpi, one_error_line, pesph,
+                         read_snapshot, run_ok)
 
 pytestmark = needs_mpi
 
@@ -47,22 +48,8 @@ def box_params(d: Path, name: str, gravity=None, **sections) -> Path:
 
 
 def snapshot(directory: Path, index: int) -> dict:
-    """Every dataset of gas and dark matter in snapshot `index` (one file or a set), ID order."""
-    files = sorted(Path(directory).glob(f"snapshot_{index:04d}*.hdf5"))
-    assert files, f"no snapshot {index} in {directory}"
-    parts: dict = {}
-    for path in files:
-        with h5py.File(path, "r") as f:
-            for pt in ("PartType0", "PartType1"):
-                if pt in f:
-                    for k in f[pt]:
-                        parts.setdefault((pt, k), []).append(f[pt][k][()])
-    out = {k: np.concatenate(v) for k, v in parts.items()}
-    res = {}
-    for pt in ("PartType0", "PartType1"):
-        order = np.argsort(out[(pt, "ParticleIDs")])
-        res.update({k: v[order] for k, v in out.items() if k[0] == pt})
-    return res
+    """Gas and dark matter of snapshot `index`, keyed by (type, dataset), in ID order."""
+    return read_snapshot(directory, index, ("PartType0", "PartType1"))
 
 
 def assert_close(ref_dir: Path, got_dir: Path, index: int = 1, bound: float = 1e-9) -> None:
