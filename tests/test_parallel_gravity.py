@@ -1,6 +1,7 @@
-"""TreePM gravity across domains (docs/mpi.md, "Gravity"): `mpiexec -n N pesph run` of a 2 x 8^3
-comoving box (gas and dark matter, adiabatic, z = 49 to 19) against the serial run, a restart set
-continued on other rank counts, and the configurations that still run only on one rank.
+"""TreePM gravity and comoving cooling across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
+pesph run` of a 2 x 8^3 comoving box (gas and dark matter, z = 49 to 19, adiabatic or cooling)
+against the serial run, a restart set continued on other rank counts, and the configurations that
+still run only on one rank.
 
 With every tree node opened (Gravity.err_tol_force_acc = 1e-12, opening_angle = 0.01) the short-
 range force is the pair sum within r_cut, whatever the tree: the runs then agree with the serial
@@ -156,9 +157,30 @@ def test_treepm_with_the_default_opening_criterion(box, tmp_path):
 
 
 
+def test_comoving_cooling_and_temperature_tracking_on_2_ranks_agree_with_serial(box, tmp_path):
+    """Primordial cooling and photoheating (the engine's C++ module, HM12 background) and the
+    maximum-temperature tracking, z = 49 to 9 (128 steps): gas and dark matter, the tracked
+    maximum temperatures and the radiated energy (summed over the ranks) as the serial run's, to
+    round-off."""
+    p = box_params(box, "cooling.yml", EXACT, Cooling={"enabled": True},
+                   TimeIntegration={"time_end": 0.1}, Snapshots={"redshifts": [19.0, 9.0]})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    run_ok(2, "run", p, "-o", tmp_path / "r2")
+    assert_close(tmp_path / "serial", tmp_path / "r2")
+    ref, got = snapshot(tmp_path / "serial", 1), snapshot(tmp_path / "r2", 1)
+    for k in ("MaximumTemperature", "MaximumTemperatureTime", "Temperature"):
+        r, g = ref[("PartType0", k)], got[("PartType0", k)]
+        assert np.abs(g - r).max() <= 1e-9 * np.abs(r).max(), k
+    a = np.genfromtxt(tmp_path / "serial" / "statistics.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "r2" / "statistics.csv", delimiter=",", names=True)
+    assert a["radiated"][-1] != 0.0
+    np.testing.assert_allclose(b["radiated"], a["radiated"], rtol=1e-9,
+                               atol=1e-9 * np.abs(a["radiated"]).max())
+
+
 def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
-    cooling = box_params(box, "cooling.yml", Cooling={"enabled": True})
-    line = one_error_line(pesph(2, "run", cooling, "-o", tmp_path / "c"))
-    assert "the subgrid modules (" in line and "do not run across domains yet" in line
-    assert "long_range_gravity" not in line
+    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True})
+    line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
+    assert "the subgrid modules (star_formation, tracking) do not run across domains yet" in line
+    assert "set Tracking.accretion: false" in line
     assert not (tmp_path / "c" / "statistics.csv").exists()

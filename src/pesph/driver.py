@@ -563,7 +563,10 @@ class Simulation:
     def _stat_row(self) -> list:
         c = self._conserved()
         total = float(c["total"])
-        radiated = sum(m.energy_removed(self.engine) for m in self.modules)
+        # Module energies and statistics columns are extensive: summed over the ranks of a run
+        # across domains (the seam below).
+        radiated = self._sum_values([sum(m.energy_removed(self.engine) for m in self.modules)])[0]
+        columns = self._sum_values([v for m in self.modules for v in m.statistics(self.engine)])
         if self._e0 is None:
             self._e0 = total
         # Energy bookkeeping: what cooling radiated (net of photoheating) counts as kept.
@@ -573,7 +576,7 @@ class Simulation:
         return [repr(float(self.engine.time)), int(self.engine.step_count), repr(float(c["mass"])),
                 *map(repr, p.tolist()), *map(repr, L.tolist()), repr(float(c["kinetic"])),
                 repr(float(c["thermal"])), repr(total), repr(rel), repr(float(radiated)),
-                *(repr(float(v)) for m in self.modules for v in m.statistics(self.engine))]
+                *(repr(float(v)) for v in columns)]
 
     # ------------------------------------------------------------------ loop
     def request_stop(self) -> None:
@@ -917,6 +920,10 @@ class Simulation:
 
     def _next_sync_tick(self) -> int:
         return int(self.engine.next_sync_tick)
+
+    def _sum_values(self, values: list[float]) -> list[float]:
+        """Element-wise sums over the ranks (one rank: the values)."""
+        return [float(v) for v in values]
 
     def _global_info(self, info: dict) -> dict:
         """The step's information over all ranks (the active particles summed)."""

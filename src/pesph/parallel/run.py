@@ -202,17 +202,37 @@ class DistributedSimulation(Simulation):
         return rset.merge_states(states, template), False
 
     # ------------------------------------------------------------------ the engine
-    #: subgrid modules that run across domains: the PM half of TreePM (its mesh summed over the
-    #: ranks). The others keep per-rank state that does not yet migrate or reduce.
-    DISTRIBUTED_MODULES = ("long_range_gravity",)
+    @staticmethod
+    def _why_not_across_domains(module) -> str | None:
+        """None if the subgrid module runs across domains, else what keeps it on one rank.
+
+        Across domains: the PM half of TreePM (its mesh summed over the ranks), cooling in
+        comoving runs (the engine's C++ module, per particle on each rank's active gas; the
+        radiated energy summed in the statistics) and the maximum-temperature tracking (per
+        particle). The others keep state that does not yet migrate or reduce: star IDs and
+        stochastic spawning, FoF groups, star-to-gas transfers."""
+        if module.name == "long_range_gravity":
+            return None
+        if module.name == "cooling":
+            if not hasattr(module, "cpp_params") or module.reference:
+                return ("cooling outside comoving runs (or in the Python reference mode) keeps "
+                        "mid-step bookkeeping by particle row")
+            return None
+        if module.name == "tracking":
+            if module.accretion:
+                return "accretion tracking finds FoF galaxies (set Tracking.accretion: false)"
+            return None
+        return f"{module.name} keeps per-rank state that does not migrate or reduce yet"
 
     def _build_modules(self, setup, states) -> None:
         super()._build_modules(setup, states)
-        other = [m.name for m in self.modules if m.name not in self.DISTRIBUTED_MODULES]
-        if other:
-            raise ConfigError(f"{self.config.source}: the subgrid modules ({', '.join(other)}) do "
-                              f"not run across domains yet (docs/mpi.md); run on one rank "
-                              f"(started on {self.size} MPI ranks)")
+        why = [(m.name, self._why_not_across_domains(m)) for m in self.modules]
+        why = [(name, w) for name, w in why if w is not None]
+        if why:
+            names = ", ".join(name for name, _ in why)
+            raise ConfigError(f"{self.config.source}: the subgrid modules ({names}) do not run "
+                              f"across domains yet ({'; '.join(w for _, w in why)}; "
+                              f"docs/mpi.md); run on one rank (started on {self.size} MPI ranks)")
 
     def _modules_across_domains(self) -> None:
         """Once the engine holds only this rank's domain (not before: the initial state is

@@ -127,11 +127,13 @@ class SubgridModule:
     statistics_columns: tuple[str, ...] = ()
 
     def statistics(self, engine) -> list[float]:
-        """Values of :attr:`statistics_columns` now."""
+        """Values of :attr:`statistics_columns` now: extensive quantities of this engine's
+        particles (masses, rates, counts), which a run across domains sums over the ranks."""
         return []
 
     def energy_removed(self, engine) -> float:
-        """Energy this module removed from the gas so far (code units; negative if added)."""
+        """Energy this module removed from this engine's gas so far (code units; negative if
+        added); a run across domains sums it over the ranks."""
         return 0.0
 
 
