@@ -11,6 +11,12 @@ Usage (compare on the same, otherwise idle, machine)::
 
 Each writes one JSON line to stdout (rank 0) with the configuration and the numbers, and the
 machine's load average at start and end (strong scaling means nothing on a busy machine).
+
+``--params FILE`` runs a given parameter file instead (its ICs relative to the file, as `pesph run`
+reads them), e.g. the 2x32^3 TreePM box, with gravity across domains::
+
+    OMP_NUM_THREADS=1 mpiexec -n 2 python benchmarks/bench_mpi_run.py --params \
+        examples/cosmo/adiabatic_2x32.yml --steps 30 --threads 1
 """
 
 from __future__ import annotations
@@ -45,6 +51,9 @@ def main() -> None:
     ap.add_argument("--n1", type=int, default=32)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--params", type=Path, default=None,
+                    help="run this parameter file (its snapshots and restarts off) instead of the "
+                         "Sedov blast")
     args = ap.parse_args()
     from pesph.driver import Simulation
     from pesph.parallel import is_serial, world
@@ -56,7 +65,19 @@ def main() -> None:
     load0 = os.getloadavg()
     work = Path(tempfile.mkdtemp(prefix="pesph-bench-")) if rank == 0 else None
     work = Path(comm.bcast(str(work), root=0)) if size > 1 else work
-    if rank == 0:
+    n_particles = args.n1**3
+    if rank == 0 and args.params is not None:
+        cfg = yaml.safe_load(args.params.read_text())
+        ic = Path(cfg["InitialConditions"]["file"])
+        cfg["InitialConditions"]["file"] = str(ic if ic.is_absolute()
+                                               else (args.params.parent / ic).resolve())
+        cfg["Snapshots"] = {"redshifts": []} if cfg.get("Cosmology", {}).get("enabled") \
+            else {"delta_time": 1e30}
+        cfg["Restarts"] = {"enabled": False, "every_wall_minutes": 0}
+        cfg["Statistics"] = {"every_n_steps": 1000}
+        cfg.setdefault("Runtime", {})["threads"] = args.threads
+        (work / "params.yml").write_text(yaml.safe_dump(cfg))
+    elif rank == 0:
         sedov_ic(work / "ic.hdf5", args.n1)
         (work / "params.yml").write_text(yaml.safe_dump({
             "Hydro": {"preset": "desph"}, "Kernel": {"name": "cubic", "n_ngb": 32},
@@ -77,8 +98,15 @@ def main() -> None:
         comm_s = np.array([float(r.get("comm", 0.0) or 0.0) for r in rows])
         sent = np.array([float(r.get("comm_bytes", 0.0) or 0.0) for r in rows])
         active = np.array([int(r["n_active"]) for r in rows])
+        summary = json.loads((work / "out" / "timings_summary.json").read_text()) \
+            if (work / "out" / "timings_summary.json").exists() else {}
+        phases = {k: float(sum(float(r[k]) for r in rows)) for k in rows[0]
+                  if k not in ("step", "time", "dt", "n_active", "wall", "comm", "comm_max",
+                               "comm_bytes", "imbalance")} if rows else {}
         print(json.dumps({
-            "n": args.n1**3, "ranks": size, "threads": args.threads, "steps": len(rows),
+            "problem": str(args.params) if args.params else f"sedov {args.n1}^3",
+            "n": int(summary.get("n_particles", n_particles)),
+            "ranks": size, "phases_s": phases, "threads": args.threads, "steps": len(rows),
             "wall_s": float(wall.sum()), "s_per_step": float(wall.mean()),
             "updates_per_s": float(active.sum() / wall.sum()),
             "comm_share": float(comm_s.sum() / wall.sum()),

@@ -42,3 +42,20 @@ def test_module_entry_point(tmp_path):
                        env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)})
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a.hdf5").exists()
+
+
+def test_ic_into_a_new_directory_and_an_unwritable_one(tmp_path, capsys):
+    """The command the example parameter files give (`--output runs/ics/...`) creates the
+    missing directories; a path under a regular file is a one-line error, and nothing is left."""
+    out = tmp_path / "runs" / "ics" / "box.hdf5"
+    assert main(["ic", "cosmo", "--box", "10", "--n", "4", "--power-model", "eh98",
+                 "--output", str(out)]) == 0
+    assert out.exists() and not list(out.parent.glob(".*tmp*"))
+    (tmp_path / "afile").write_text("x")
+    bad = tmp_path / "afile" / "box.hdf5"
+    capsys.readouterr()
+    assert main(["ic", "cosmo", "--box", "10", "--n", "4", "--power-model", "eh98",
+                 "--output", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pesph: error: ic cosmo: {bad}: cannot write the initial conditions")
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -35,7 +35,12 @@ def _cmd_ic(args) -> int:
     parts, header = make_cosmological_ics(args.box, args.n, args.z_start, cosmo, gas=args.gas,
                                           seed=args.seed, zeldovich=args.zeldovich,
                                           power_model=args.power_model, workers=args.workers)
-    write_ics(out, parts, header, overwrite=args.overwrite)
+    try:
+        write_ics(out, parts, header, overwrite=args.overwrite)
+    except OSError as exc:  # permission, a file where a directory should be, a full disk
+        print(f"pesph: error: ic cosmo: {out}: cannot write the initial conditions: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 2
     n_tot = sum(len(p["Coordinates"]) for p in parts.values())
     print(f"wrote {out}: {n_tot} particles, box {args.box:g} Mpc/h, z = {args.z_start:g}, "
           f"{header['pesph_ic_generator']}, P(k) {header['pesph_power_model']}")

@@ -22,11 +22,13 @@ from pesph.units import DEFAULT_UNITS
 
 
 def write_ics(path: str | os.PathLike, particles: dict, header: dict, overwrite: bool = False) -> None:
-    """Write ``particles`` ({"PartType1": {name: array}, ...}) and ``header`` to an HDF5 file."""
-    if os.path.exists(path) and not overwrite:
-        raise FileExistsError(f"{path} exists (pass overwrite=True to replace it)")
-    tmp = f"{path}.tmp"
-    with h5py.File(tmp, "w") as f:
+    """Write ``particles`` ({"PartType1": {name: array}, ...}) and ``header`` to an HDF5 file,
+    atomically (a temporary name renamed when complete; missing parent directories are created).
+
+    Raises :class:`pesph.errors.OutputExistsError` if ``path`` exists and not ``overwrite``."""
+    from pesph.io.atomic import atomic_path
+
+    with atomic_path(path, overwrite=overwrite) as tmp, h5py.File(tmp, "w") as f:
         g = f.create_group("Header")
         for key, value in header.items():
             g.attrs[key] = np.bytes_(value) if isinstance(value, str) else value
@@ -44,7 +46,6 @@ def write_ics(path: str | os.PathLike, particles: dict, header: dict, overwrite:
             grp = f.create_group(ptype)
             for name, arr in fields.items():
                 grp.create_dataset(name, data=np.asarray(arr))
-    os.replace(tmp, path)
 
 
 def read_particles(path: str | os.PathLike, types=("PartType0", "PartType1")):
