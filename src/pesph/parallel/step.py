@@ -69,6 +69,7 @@ class DomainStep:
         self.reach = np.zeros(self.size)
         self.sent_ids = np.zeros(0, dtype=np.uint64)
         self.sent_dest = np.zeros(0, dtype=np.int64)
+        self.sent_gas = np.zeros(0, dtype=bool)
         self.n_migrated = 0
         self.n_ghosts = 0
         self.ghost_ids = np.zeros(0, dtype=np.uint64)   # sorted IDs of this step's ghosts
@@ -187,6 +188,7 @@ class DomainStep:
         self.ghost_ids, self.ghost_owner = got["ids"][o], owner[o]
         e.import_particles(got, ghost=True)
         self.sent_ids, self.sent_dest = np.asarray(e.ids)[idx].copy(), dom
+        self.sent_gas = np.asarray(e.type)[idx] == 0
         self.n_ghosts = len(got["ids"])
         return 0
 
@@ -214,7 +216,11 @@ class DomainStep:
         """Owners send the arrays ``names`` (None: every array) of their exported particles that
         are active (``which`` None) or flagged in ``which``; the ghosts are overwritten."""
         e = self.engine
-        at = self._rows_by_id(self.sent_ids, ghosts=False)
+        # Only gas ghosts change inside a step (the SPH loops and the limiter); ghosts of other
+        # types serve the tree walk with the positions and masses they were imported with.
+        gas = self.sent_gas
+        at = np.full(len(self.sent_ids), -1, dtype=np.int64)
+        at[gas] = self._rows_by_id(self.sent_ids[gas], ghosts=False)
         ok = at >= 0
         # only active particles changed since the import (or since the last limiter round: those
         # flagged in `which`)
