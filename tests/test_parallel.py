@@ -152,6 +152,33 @@ def test_engine_export_import_moves_every_array_and_module_field():
         a.import_particles(bad)
 
 
+def test_partial_ghost_rows_carry_the_arrays_given_and_zeros():
+    """The tree walk's ghosts of collisionless particles: only ids, pos, mass, type are sent; the
+    other arrays of those rows are zero, and partial rows are refused outside ghosts or without
+    the arrays the walk reads."""
+    from engine_helpers import engine, lattice, params
+    from pesph.parallel.step import LIGHT_GHOST_ARRAYS
+
+    pos = lattice(4, jitter=0.1, seed=3)
+    e = engine(params("density-entropy", "cubic", 32, limiter=False), pos,
+               vel=np.full(pos.shape, 0.3))
+    e.set_exchange(lambda eng, stage, value: value)
+    light = e.export_particles(np.arange(3, dtype=np.uint32), list(LIGHT_GHOST_ARRAYS))
+    assert set(light) == set(LIGHT_GHOST_ARRAYS)
+    with pytest.raises(ValueError, match="partial rows only as ghosts"):
+        e.import_particles(light, partial=True)
+    with pytest.raises(ValueError, match="need 'mass'"):
+        e.import_particles({k: v for k, v in light.items() if k != "mass"}, ghost=True,
+                           partial=True)
+    n = e.n
+    e.import_particles(light, ghost=True, partial=True)
+    assert e.n == n + 3
+    np.testing.assert_array_equal(np.asarray(e.pos)[n:], np.asarray(e.pos)[:3])
+    np.testing.assert_array_equal(np.asarray(e.mass)[n:], np.asarray(e.mass)[:3])
+    assert np.all(np.asarray(e.vel)[n:] == 0.0) and np.all(np.asarray(e.vel)[:3] == 0.3)
+    assert np.all(np.asarray(e.ghost)[n:] == 1) and np.all(np.asarray(e.active)[n:] == 0)
+
+
 def test_migrate_one_rank_is_identity():
     from engine_helpers import engine, lattice, params
 

@@ -22,13 +22,17 @@ namespace {
 
 void mark_ghosts(Engine& e, std::size_t first, std::size_t count);
 
-nb::dict export_particles(Engine& e, const std::vector<std::uint32_t>& idx) {
+nb::dict export_particles(Engine& e, const std::vector<std::uint32_t>& idx, nb::object names) {
   for (const auto i : idx)
     if (i >= e.p.n) throw std::out_of_range("export_particles: index " + std::to_string(i) + " out of range");
+  std::set<std::string> only;
+  if (!names.is_none())
+    for (auto n : names) only.insert(nb::cast<std::string>(n));
   nb::dict d;
   e.p.for_each_array([&](const char* name, auto& v, int dim) {
     using T = typename std::decay_t<decltype(v)>::value_type;
     if (v.empty() && !e.p.uses(name)) return;  // not used by this run
+    if (!names.is_none() && !only.count(name)) return;
     std::vector<T> rows(idx.size() * std::size_t(dim));
     for (std::size_t k = 0; k < idx.size(); ++k)
       for (int c = 0; c < dim; ++c) rows[k * dim + c] = v[std::size_t(idx[k]) * dim + c];
@@ -37,7 +41,9 @@ nb::dict export_particles(Engine& e, const std::vector<std::uint32_t>& idx) {
   return d;
 }
 
-void import_particles(Engine& e, nb::dict d, bool ghost) {
+void import_particles(Engine& e, nb::dict d, bool ghost, bool partial) {
+  if (partial && !ghost)
+    throw std::invalid_argument("import_particles: partial rows only as ghosts");
   if (!d.contains("ids")) throw std::invalid_argument("import_particles: no 'ids' array");
   auto ids = nb::cast<nb::ndarray<const std::uint64_t, nb::c_contig, nb::device::cpu>>(d["ids"]);
   const std::size_t count = ids.ndim() == 0 ? 0 : ids.shape(0);
@@ -53,18 +59,25 @@ void import_particles(Engine& e, nb::dict d, bool ghost) {
                                   "(the ranks declared different module fields?)");
   }
   for (const auto& name : used)
-    if (!d.contains(name.c_str()))
+    if (!partial && !d.contains(name.c_str()))
       throw std::invalid_argument("import_particles: array '" + name + "' is missing");
+  for (const char* name : {"pos", "mass", "type"})
+    if (partial && !d.contains(name))
+      throw std::invalid_argument(std::string("import_particles: partial ghost rows need '") + name + "'");
   std::vector<std::pair<std::string, nb::object>> arrays;
   e.p.for_each_array([&](const char* name, auto& v, int dim) {
     using T = typename std::decay_t<decltype(v)>::value_type;
-    if (!used.count(name)) return;
+    if (!used.count(name) || !d.contains(name)) return;
     (void)pesph::bindings::from_array<T>(d[name], count * std::size_t(dim), name);  // type and size
   });
   const std::size_t first = e.append_particles(count);
   e.p.for_each_array([&](const char* name, auto& v, int dim) {
     using T = typename std::decay_t<decltype(v)>::value_type;
     if (!used.count(name)) return;
+    if (!d.contains(name)) {  // partial ghost rows: the arrays not sent are zero
+      std::fill(v.begin() + first * std::size_t(dim), v.begin() + (first + count) * std::size_t(dim), T{});
+      return;
+    }
     auto arr = nb::cast<nb::ndarray<const T, nb::c_contig, nb::device::cpu>>(d[name]);
     std::copy(arr.data(), arr.data() + count * std::size_t(dim), v.begin() + first * std::size_t(dim));
   });
@@ -104,13 +117,15 @@ void update_ghosts(Engine& e, const std::vector<std::uint32_t>& idx, nb::dict d,
 }  // namespace
 
 void bind_parallel(nb::class_<Engine>& cls) {
-  cls.def("export_particles", &export_particles, "idx"_a,
-          "Copies of every array the run uses (module fields by name) for particles idx, as "
-          "{name: array}; between steps (docs/mpi.md).")
-      .def("import_particles", &import_particles, "arrays"_a, "ghost"_a = false,
+  cls.def("export_particles", &export_particles, "idx"_a, "names"_a = nb::none(),
+          "Copies of every array the run uses (module fields by name; or only those in names) for "
+          "particles idx, as {name: array}; between steps (docs/mpi.md).")
+      .def("import_particles", &import_particles, "arrays"_a, "ghost"_a = false, "partial"_a = false,
            "Append the particles of an export_particles dict (every used array, no others); call "
            "after_migration() once all imports and removals are done. ghost=True: as ghosts (inside "
-           "the distributed step's import_ghosts exchange).")
+           "the distributed step's import_ghosts exchange); partial=True (ghosts only): the arrays "
+           "given, at least pos, mass and type, the others zero (the tree walk's ghosts of "
+           "collisionless particles).")
       .def("update_ghosts", &update_ghosts, "idx"_a, "arrays"_a, "partial"_a = false,
            "Overwrite ghost rows idx with an export_particles dict (the update_ghosts exchange); "
            "partial: only the arrays given (the limiter's exchanges).")

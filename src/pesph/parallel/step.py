@@ -47,6 +47,8 @@ from pesph.parallel.ghosts import _keys, export_targets
 SYNC_TICK, IMPORT_GHOSTS, CHECK_GHOSTS, UPDATE_GHOSTS = 0, 1, 2, 3
 LIMITER_BEGIN, LIMITER_SUM, LIMITER_LIMITS, LIMITER_ROUND = 4, 5, 6, 7
 _NO_LIMIT = 127
+#: the arrays of a ghost that is not gas: what the tree walk reads (the softening follows the type)
+LIGHT_GHOST_ARRAYS = ("ids", "pos", "mass", "type")
 
 
 class DomainStep:
@@ -180,16 +182,23 @@ class DomainStep:
                 codes.append(dom * n + k)
         code = np.unique(np.concatenate(codes)) if codes else np.zeros(0, dtype=np.int64)
         idx, dom = (code % max(n, 1)).astype(np.uint32), code // max(n, 1)
-        rows = e.export_particles(idx)
-        rows["_owner"] = np.full(len(idx), self.rank, dtype=np.int64)
-        got = alltoallv(self.comm, rows, dom, purpose="ghosts")
-        owner = got.pop("_owner")
-        o = np.argsort(got["ids"])
-        self.ghost_ids, self.ghost_owner = got["ids"][o], owner[o]
-        e.import_particles(got, ghost=True)
+        gas_rows = np.asarray(e.type)[idx] == 0
+        ids, owners = [], []
+        # Gas ghosts carry every array (the SPH loops and the limiter read them); the others
+        # only what the tree walk reads (positions, masses, types: 40 of ~400 bytes a row).
+        for sel, names in ((gas_rows, None), (~gas_rows, LIGHT_GHOST_ARRAYS)):
+            rows = e.export_particles(idx[sel], names)
+            rows["_owner"] = np.full(int(sel.sum()), self.rank, dtype=np.int64)
+            got = alltoallv(self.comm, rows, dom[sel], purpose="ghosts")
+            owners.append(got.pop("_owner"))
+            ids.append(got["ids"])
+            e.import_particles(got, ghost=True, partial=names is not None)
+        ids, owners = np.concatenate(ids), np.concatenate(owners)
+        o = np.argsort(ids)
+        self.ghost_ids, self.ghost_owner = ids[o], owners[o]
         self.sent_ids, self.sent_dest = np.asarray(e.ids)[idx].copy(), dom
-        self.sent_gas = np.asarray(e.type)[idx] == 0
-        self.n_ghosts = len(got["ids"])
+        self.sent_gas = gas_rows
+        self.n_ghosts = len(ids)
         return 0
 
     def _check(self) -> int:
