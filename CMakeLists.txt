@@ -47,6 +47,7 @@ nanobind_add_module(_engine NB_STATIC NOSTRIP
   # domain decomposition: particle migration, the distributed step's ghosts (docs/mpi.md)
   cpp/src/parallel/migrate.cpp
   cpp/src/parallel/ghosts.cpp
+  cpp/src/parallel/halo.cpp
   cpp/src/subgrid/enrichment.cpp
   # Python bindings
   cpp/src/bindings/bindings.cpp

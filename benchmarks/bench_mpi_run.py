@@ -106,7 +106,9 @@ def main() -> None:
         print(json.dumps({
             "problem": str(args.params) if args.params else f"sedov {args.n1}^3",
             "n": int(summary.get("n_particles", n_particles)),
-            "ranks": size, "phases_s": phases, "threads": args.threads, "steps": len(rows),
+            "ranks": size, "phases_s": phases,
+            "exchange_s_by_stage": [r.get("exchange_seconds_by_stage", {})
+                                    for r in summary.get("per_rank", [])], "threads": args.threads, "steps": len(rows),
             "wall_s": float(wall.sum()), "s_per_step": float(wall.mean()),
             "updates_per_s": float(active.sum() / wall.sum()),
             "comm_share": float(comm_s.sum() / wall.sum()),

@@ -73,21 +73,29 @@ def test_leaf_boxes_tile_the_cube_and_contain_their_particles():
 
 
 @pytest.mark.parametrize("box", [None, 1.0])
-def test_export_targets_against_brute_force(box):
+@pytest.mark.parametrize("per_particle,masked", [(False, False), (True, False), (True, True)])
+def test_export_targets_against_brute_force(box, per_particle, masked):
+    """Every (particle, domain) pair within the radius (scalar, or one per particle) of a cube of
+    another domain (of the flagged cubes only, with a mask), each once."""
     pos = _clustered(4000, seed=5)
     dec = decompose(COMM, pos, np.zeros(3), 1.0, n_domains=4)
     own = dec.domain_of_positions(pos)
     corner, side = dec.leaf_boxes()
-    r = 0.04
+    rng = np.random.default_rng(7)
+    leaves = rng.uniform(size=len(dec.domain)) < 0.5 if masked else None
     for rank in range(4):
         p = pos[own == rank]
-        idx, dom = export_targets(p, r, dec, rank, box)
+        r = rng.uniform(0.005, 0.08, len(p)) if per_particle else 0.04
+        idx, dom = export_targets(p, r, dec, rank, box, leaves=leaves)
+        assert np.all(np.diff(dom * len(p) + idx) > 0)  # sorted by domain, then index; unique
         got = set(zip(idx.tolist(), dom.tolist()))
         d = np.abs(p[:, None, :] - (corner + 0.5 * side[:, None])[None])
         if box is not None:
             d = np.minimum(d, box - d)
         dist = np.linalg.norm(np.maximum(d - 0.5 * side[None, :, None], 0), axis=2)
-        near = (dist < r) & (dec.domain[None, :] != rank)
+        near = (dist < np.broadcast_to(r, len(p))[:, None]) & (dec.domain[None, :] != rank)
+        if masked:
+            near &= leaves[None, :]
         expect = {(i, int(dec.domain[l])) for i, l in zip(*np.nonzero(near))}
         assert got == expect and len(expect) > 0
 

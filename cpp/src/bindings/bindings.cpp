@@ -24,6 +24,7 @@ void bind_pm(nb::module_& m);       // bindings_pm.cpp
 void bind_analysis(nb::module_& m); // bindings_analysis.cpp
 void bind_subgrid(nb::class_<pesph::Engine>& cls);  // bindings_subgrid.cpp
 void bind_parallel(nb::class_<pesph::Engine>& cls);  // bindings_parallel.cpp
+void bind_parallel_functions(nb::module_& m);          // bindings_parallel.cpp
 void bind_cooling(nb::module_& m, nb::class_<pesph::Engine>& cls);  // bindings_cooling.cpp
 using namespace nb::literals;
 using pesph::Engine;
@@ -126,6 +127,7 @@ NB_MODULE(_engine, m) {
   bind_gravity(m);
   bind_pm(m);
   bind_analysis(m);
+  bind_parallel_functions(m);
 
   bind_params(m);
 

@@ -13,6 +13,7 @@
 
 #include "bindings_views.hpp"
 #include "pesph/engine.hpp"
+#include "pesph/parallel/halo.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -160,3 +161,43 @@ void bind_parallel(nb::class_<Engine>& cls) {
       .def("after_migration", &Engine::after_migration, nb::call_guard<nb::gil_scoped_release>(),
            "Rebuild the tree (and gravity's softenings) after removals and imports.");
 }
+
+void bind_parallel_functions(nb::module_& m) {
+  using Arr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+  using IArr = nb::ndarray<const std::int64_t, nb::c_contig, nb::device::cpu>;
+  m.def(
+      "halo_targets",
+      [](Arr pos, Arr radius, IArr own_cube, Arr corner, Arr side, IArr domain, std::int64_t rank,
+         double box, nb::object mask) {
+        const std::size_t n = pos.ndim() == 0 ? 0 : pos.shape(0);
+        if (pos.size() != 3 * n) throw std::invalid_argument("halo_targets: pos must be (N, 3)");
+        const bool scalar = radius.size() == 1;
+        if (!scalar && radius.size() != n) throw std::invalid_argument("halo_targets: one radius or one per particle");
+        if (own_cube.size() != n) throw std::invalid_argument("halo_targets: own_cube must have N entries");
+        const std::size_t nc = side.size();
+        if (corner.size() != 3 * nc || domain.size() != nc)
+          throw std::invalid_argument("halo_targets: corner (C, 3), side (C) and domain (C) must agree");
+        std::vector<std::uint8_t> mk;
+        if (!mask.is_none()) {
+          auto m8 = nb::cast<nb::ndarray<const bool, nb::c_contig, nb::device::cpu>>(mask);
+          if (m8.size() != nc) throw std::invalid_argument("halo_targets: mask must have one entry per cube");
+          mk.assign(m8.data(), m8.data() + nc);
+        }
+        std::vector<std::int64_t> idx, dom;
+        {
+          nb::gil_scoped_release release;
+          pesph::halo_targets(pos.data(), n, radius.data(), scalar, own_cube.data(),
+                              pesph::HaloCubes{corner.data(), side.data(), domain.data(), nc},
+                              mk.empty() ? nullptr : mk.data(), rank, box, idx, dom);
+        }
+        return nb::make_tuple(pesph::bindings::copy_to_numpy(idx.data(), idx.size(), 1),
+                              pesph::bindings::copy_to_numpy(dom.data(), dom.size(), 1));
+      },
+      "pos"_a, "radius"_a, "own_cube"_a, "corner"_a, "side"_a, "domain"_a, "rank"_a, "box"_a,
+      "mask"_a = nb::none(),
+      "(particle index, domain) pairs of the halo (cpp/src/parallel/halo.cpp): particle i within "
+      "radius (one, or one per particle) of a cube of another domain (the cubes flagged in mask), "
+      "sorted by domain then index; box > 0: periodic side, else open. Used by "
+      "pesph.parallel.ghosts.export_targets.");
+}
+

@@ -9,16 +9,6 @@ length) and, in the distributed step (docs/mpi.md), the SPH neighbours of remote
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
-
-def _box_distance(pos, corner, side, box):
-    """Distance from points to axis-aligned cubes (0 inside), minimum image if ``box``."""
-    d = np.abs(pos - (corner + 0.5 * side[:, None]))
-    if box is not None:
-        d = np.minimum(d, box - d)
-    d = np.maximum(d - 0.5 * side[:, None], 0.0)
-    return np.sqrt((d * d).sum(axis=1))
 
 
 def export_targets(pos, radius, decomposition, rank: int, box_size: float | None = None,
@@ -30,48 +20,20 @@ def export_targets(pos, radius, decomposition, rank: int, box_size: float | None
     ``leaves``: optional boolean mask over the decomposition's cubes; only the flagged cubes of
     other domains are targets (e.g. those that hold active particles).
     """
-    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
-    n = len(pos)
-    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
+    from pesph import _engine
+
+    pos = np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 3)
+    radius = np.ascontiguousarray(np.atleast_1d(np.asarray(radius, dtype=np.float64)))
     dec = decomposition
     corner, side = dec.leaf_boxes()
-    own = dec.leaf_of(_keys(dec, pos))
-    # A particle deeper inside its own cube than the radius touches no other cube (the cubes tile
-    # the box): only the rest are searched.
-    rel = pos - corner[own]
-    inner = np.minimum(rel, side[own, None] - rel).min(axis=1)
-    cand = np.flatnonzero(inner < radius)
-    remote = np.flatnonzero((dec.domain != rank) if leaves is None
-                            else (dec.domain != rank) & np.asarray(leaves, dtype=bool))
-    if len(cand) == 0 or len(remote) == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    # One ball query per remote leaf over a tree of the candidates (few leaves, many particles
-    # each: a handful of long index lists), then the exact distance to the cube per particle.
-    if box_size is not None:
-        qpos = np.mod(pos[cand], box_size)
-        qpos[qpos >= box_size] = 0.0
-        tree = cKDTree(qpos, boxsize=box_size)
-    else:
-        tree = cKDTree(pos[cand])
-    centres = corner[remote] + 0.5 * side[remote, None]
-    if box_size is not None:
-        centres = np.mod(centres, box_size)
-    reach = radius[cand].max() + 0.5 * np.sqrt(3.0) * side[remote]
-    hits = tree.query_ball_point(centres, reach, return_sorted=False)
-    lens = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-    pairs_i, pairs_d = [], []
-    if lens.sum():
-        pi = cand[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if len(h)])]
-        li = np.repeat(remote, lens)
-        dist = _box_distance(pos[pi], corner[li], side[li], box_size)
-        ok = dist < radius[pi]
-        pairs_i.append(pi[ok])
-        pairs_d.append(dec.domain[li[ok]])
-    if not pairs_i:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    pi, pd = np.concatenate(pairs_i), np.concatenate(pairs_d).astype(np.int64)
-    code = np.unique(pd * n + pi)  # sorted by domain, then index; duplicates gone
-    return code % n, code // n
+    own = np.ascontiguousarray(dec.leaf_of(_keys(dec, pos)), dtype=np.int64)
+    mask = None if leaves is None else np.ascontiguousarray(leaves, dtype=bool)
+    # C++ (cpp/src/parallel/halo.cpp): per own cube the remote cubes within the largest radius,
+    # then the exact point-to-cube distance of each particle to those.
+    return _engine.halo_targets(pos, radius, own, np.ascontiguousarray(corner, dtype=np.float64),
+                                np.ascontiguousarray(side, dtype=np.float64),
+                                np.ascontiguousarray(dec.domain, dtype=np.int64), int(rank),
+                                float(box_size) if box_size is not None else 0.0, mask)
 
 
 def _keys(dec, pos):

@@ -249,7 +249,10 @@ class DistributedSimulation(Simulation):
         t0 = _time.perf_counter()
         self.comm.Allreduce(MPI.IN_PLACE, mesh, op=MPI.SUM)
         if self.step_exchange is not None:
-            self.step_exchange.seconds += _time.perf_counter() - t0
+            dt = _time.perf_counter() - t0
+            self.step_exchange.seconds += dt
+            by = self.step_exchange.stage_seconds
+            by["pm_mesh_sum"] = by.get("pm_mesh_sum", 0.0) + dt
             TRAFFIC["pm_mesh"] += mesh.nbytes  # about what an Allreduce sends per rank
 
     def _check_supported(self) -> None:
@@ -564,6 +567,8 @@ class DistributedSimulation(Simulation):
         mine = {"rank": self.rank, "n_particles": summary["n_particles"],
                 "peak_rss_bytes": summary["peak_rss_bytes"],
                 "exchange_seconds": self.step_exchange.seconds if self.step_exchange else 0.0,
+                "exchange_seconds_by_stage": dict(self.step_exchange.stage_seconds)
+                if self.step_exchange else {},
                 "bytes_sent": int(sum(TRAFFIC.values())),
                 "migrated_in_steps": int(self.step_exchange.n_migrated) if self.step_exchange else 0}
         per_rank = self.comm.allgather(mine) if self.size > 1 else [mine]

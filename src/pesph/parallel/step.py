@@ -47,6 +47,10 @@ from pesph.parallel.ghosts import _keys, export_targets
 SYNC_TICK, IMPORT_GHOSTS, CHECK_GHOSTS, UPDATE_GHOSTS = 0, 1, 2, 3
 LIMITER_BEGIN, LIMITER_SUM, LIMITER_LIMITS, LIMITER_ROUND = 4, 5, 6, 7
 _NO_LIMIT = 127
+STAGE_NAMES = {SYNC_TICK: "sync_tick", IMPORT_GHOSTS: "import_ghosts", CHECK_GHOSTS: "check_ghosts",
+               UPDATE_GHOSTS: "update_ghosts", LIMITER_BEGIN: "limiter_begin",
+               LIMITER_SUM: "limiter_sum", LIMITER_LIMITS: "limiter_limits",
+               LIMITER_ROUND: "limiter_round"}
 #: the arrays of a ghost that is not gas: what the tree walk reads (the softening follows the type)
 LIGHT_GHOST_ARRAYS = ("ids", "pos", "mass", "type")
 
@@ -79,6 +83,8 @@ class DomainStep:
         #: wall seconds spent in the exchanges (communication, waiting for the other ranks and
         #: the bookkeeping around them), over every stage
         self.seconds = 0.0
+        #: the same by stage name (import_ghosts, update_ghosts, ...): where the exchange time goes
+        self.stage_seconds: dict[str, float] = {}
 
     # -- collective helpers
     def _min(self, value: int) -> int:
@@ -123,7 +129,10 @@ class DomainStep:
             raise
         finally:
             self.engine = None
-            self.seconds += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            self.seconds += dt
+            name = STAGE_NAMES.get(stage, str(stage))
+            self.stage_seconds[name] = self.stage_seconds.get(name, 0.0) + dt
 
     def _positions(self) -> np.ndarray:
         pos = np.asarray(self.engine.pos)
