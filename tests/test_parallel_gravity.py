@@ -146,6 +146,31 @@ def test_treepm_with_a_hierarchy_of_time_steps(box, tmp_path):
     assert_close(tmp_path / "serial", tmp_path / "r2", index=0)  # the final snapshot, z = 39
 
 
+def test_treepm_with_a_domain_of_dark_matter_only(box, tmp_path):
+    """The gas squeezed into x < L/4 while the dark matter fills the box: on 4 ranks the last
+    domain of the Morton curve holds dark matter only (no SPH loop runs there; its particles
+    still need the gas ghosts of the other domains for gravity, and send their own). Against
+    serial to round-off."""
+    import shutil
+
+    ic = tmp_path / "ics.hdf5"
+    shutil.copyfile(box / "ics.hdf5", ic)
+    with h5py.File(ic, "r+") as f:
+        pos = f["PartType0"]["Coordinates"][()]
+        pos[:, 0] = 0.25 * pos[:, 0]
+        f["PartType0"]["Coordinates"][...] = pos
+    p = box_params(tmp_path, "squeezed.yml", EXACT, TimeIntegration={"time_end": 0.025})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    proc = run_ok(4, "run", p, "-o", tmp_path / "r4")
+    assert "4 domains on the Morton curve" in proc.stderr
+    gas_per_file = []
+    for k in range(4):
+        with h5py.File(tmp_path / "r4" / f"snapshot_0000.{k}.hdf5", "r") as f:
+            gas_per_file.append(int(f["Header"].attrs["NumPart_ThisFile"][0]))
+    assert 0 in gas_per_file, gas_per_file  # a domain of dark matter only
+    assert_close(tmp_path / "serial", tmp_path / "r4", index=0)
+
+
 def test_treepm_with_the_default_opening_criterion(box, tmp_path):
     """With GADGET's relative criterion (err_tol 0.005) the domains' trees differ from the serial
     tree, so the forces differ within the criterion's error; over the run the fields stay within
