@@ -201,6 +201,23 @@ def test_comoving_cooling_and_temperature_tracking_on_2_ranks_agree_with_serial(
     assert a["radiated"][-1] != 0.0
     np.testing.assert_allclose(b["radiated"], a["radiated"], rtol=1e-9,
                                atol=1e-9 * np.abs(a["radiated"]).max())
+    # Stopped after 100 steps on 2 ranks (after reionisation, the radiated energy a third of
+    # its final value), continued on 3: the radiated energy, a per-rank sum in
+    # each restart file, is summed over the files each rank reads, so the column goes on as the
+    # run that was not stopped.
+    import shutil
+
+    cmd = [mpiexec(), "-n", "2", sys.executable, str(SCRIPTS / "driver_steps.py"), str(p),
+           str(tmp_path / "stopped"), "100"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=mpi_env())
+    assert proc.returncode == 0 and "driver interrupted at step 100" in proc.stdout, proc.stderr
+    shutil.copytree(tmp_path / "stopped", tmp_path / "to3")
+    run_ok(3, "run", "-o", tmp_path / "to3", "--restart")
+    c = np.genfromtxt(tmp_path / "to3" / "statistics.csv", delimiter=",", names=True)
+    np.testing.assert_array_equal(c["step"], a["step"])
+    np.testing.assert_allclose(c["radiated"], a["radiated"], rtol=1e-9,
+                               atol=1e-9 * np.abs(a["radiated"]).max())
+    assert_close(tmp_path / "serial", tmp_path / "to3")
 
 
 def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):

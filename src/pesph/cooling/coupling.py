@@ -167,6 +167,7 @@ class CoolingHook(SubgridModule):
     """
 
     name = "cooling"
+    extensive_state = ("radiated",)
     #: use the NumPy reference instead of the engine's evaluation (see ``reference`` above)
     reference = False
     fields = tuple(FieldSpec(n, units=u) for n, u in (

@@ -113,8 +113,11 @@ def files_of_rank(n_files: int, rank: int, size: int) -> list[int]:
 def merge_states(states: list[dict], template: dict | None = None) -> dict:
     """One engine state holding the particles of several (files of one restart set): the
     per-particle arrays concatenated in order, the timeline and counters of the first (the same
-    in every file of a set), the tree left to be rebuilt, ``next_id`` the largest. With no
-    states, ``template``'s structure with zero particles."""
+    in every file of a set), the tree left to be rebuilt, ``next_id`` the largest, the subgrid
+    modules' extensive state summed (:func:`pesph.subgrid.merge_module_states`). With no
+    states, ``template``'s structure with zero particles (and zero module sums)."""
+    from pesph.subgrid import merge_module_states
+
     if not states:
         if template is None:
             raise ValueError("merge_states: no states and no template")
@@ -122,6 +125,8 @@ def merge_states(states: list[dict], template: dict | None = None) -> dict:
         out = {k: (v[:0] if isinstance(v, np.ndarray) and v.ndim and len(v) == n0 else v)
                for k, v in template.items() if k not in _NOT_PARTICLE}
         out["n"] = 0
+        if "subgrid" in template:
+            out["subgrid"] = merge_module_states([], template["subgrid"])
         return out
     first = states[0]
     out = {k: v for k, v in first.items() if k not in _NOT_PARTICLE}
@@ -133,6 +138,8 @@ def merge_states(states: list[dict], template: dict | None = None) -> dict:
         if len(value) == int(ref["n"]) > 0:  # a per-particle array this run uses
             out[key] = np.concatenate([s[key] for s in full])
     out["n"] = sum(int(s["n"]) for s in states)
+    if "subgrid" in first:  # the modules' sums (energies, masses, counts) over the files
+        out["subgrid"] = merge_module_states([s.get("subgrid", {}) for s in states])
     if "next_id" in first:
         out["next_id"] = max(s["next_id"] for s in states)
     return out

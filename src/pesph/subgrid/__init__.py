@@ -32,7 +32,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-__all__ = ["FieldSpec", "RunSetup", "SubgridModule", "register", "registered", "build_modules"]
+import numpy as np
+
+__all__ = ["EXTENSIVE_STATE", "FieldSpec", "RunSetup", "SubgridModule", "build_modules",
+           "merge_module_states", "register", "registered"]
 
 
 @dataclass(frozen=True)
@@ -85,8 +88,22 @@ class RunSetup:
     """Per-particle IC data a module may read (e.g. metallicities), by IC dataset name."""
 
 
+#: module name -> its extensive_state keys (filled by the module classes)
+EXTENSIVE_STATE: dict[str, tuple[str, ...]] = {}
+
+
 class SubgridModule:
     """Base class of Python subgrid modules; every hook defaults to doing nothing."""
+
+    #: keys of get_state() that are sums over this engine's particles or events (energies,
+    #: masses, counts): a restart set read on another number of ranks sums them over the files
+    #: each rank reads (zero on a rank that reads none), so the totals over the ranks are kept
+    extensive_state: tuple[str, ...] = ()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if cls.extensive_state and getattr(cls, "name", None):
+            EXTENSIVE_STATE[cls.name] = tuple(cls.extensive_state)
 
     #: registry name, also the key of the module's restart state
     name: str = ""
@@ -187,3 +204,22 @@ def _load_builtin() -> None:
     from pesph.subgrid import tracking  # noqa: F401
     from pesph.subgrid import enrichment  # noqa: F401
 
+
+
+def merge_module_states(states: list[dict], template: dict | None = None) -> dict:
+    """The modules' restart states of one rank that reads several files of a restart set (or
+    none): each module's state of the first file (``template`` with none), its
+    ``extensive_state`` keys summed over the files (zero with none), so that the sums over the
+    ranks equal those of the set."""
+    _load_builtin()
+    base = states[0] if states else (template or {})
+    out = {}
+    for name, state in base.items():
+        merged = dict(state)
+        for key in EXTENSIVE_STATE.get(name, ()):
+            if key in merged:
+                values = [s[name][key] for s in states if name in s and key in s[name]]
+                zero = np.zeros_like(np.asarray(merged[key]))
+                merged[key] = sum(values, zero) if values else zero
+        out[name] = merged
+    return out

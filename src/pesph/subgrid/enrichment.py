@@ -146,6 +146,7 @@ class EnrichmentModule(SubgridModule):
     """
 
     name = "enrichment"
+    extensive_state = ("source_ism", "source_stars", "returned")
 
     def __init__(self, section: Enrichment, recycled_fraction: float, unit_length_cm: float,
                  unit_mass_g: float, unit_velocity_cms: float, comoving: bool = False,

@@ -317,6 +317,7 @@ class StarFormationModule(SubgridModule):
     """
 
     name = "star_formation"
+    extensive_state = ("n_spawned", "n_converted", "mass_formed", "mass_expected", "var_expected")
     fields = (
         FieldSpec(SFR_FIELD, output=True, types=(0,), units="Msun/yr"),
         FieldSpec("ColdFraction", output=True, types=(0,), units="cold-cloud mass fraction x "

@@ -170,6 +170,7 @@ class WindsModule(SubgridModule):
     """
 
     name = "winds"
+    extensive_state = ("mass_expected", "var_expected", "n_marked", "mass_marked", "n_unlaunched")
     fields = (
         FieldSpec("GalaxyMass", output=True, types=(0,),
                   units="code mass of the particle's on-the-fly FoF galaxy"),
