@@ -1,4 +1,4 @@
-"""TreePM gravity and comoving cooling across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
+"""TreePM gravity, comoving cooling and star formation across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
 pesph run` of a 2 x 8^3 comoving box (gas and dark matter, z = 49 to 19, adiabatic or cooling)
 against the serial run, a restart set continued on other rank counts, and the configurations that
 still run only on one rank.
@@ -63,6 +63,19 @@ def assert_close(ref_dir: Path, got_dir: Path, index: int = 1, bound: float = 1e
             [("PartType1", f) for f in ("Coordinates", "Velocities")]:
         scale = np.abs(ref[k]).max()
         assert np.abs(got[k] - ref[k]).max() <= bound * scale, k
+
+
+def stop_on_2_continue_on_3(params: Path, d: Path, step: int) -> None:
+    """Run `params` on 2 ranks into d/stopped, interrupted after `step` steps (its restart set
+    written), then continue a copy of it, d/to3, on 3 ranks to the end."""
+    import shutil
+
+    cmd = [mpiexec(), "-n", "2", sys.executable, str(SCRIPTS / "driver_steps.py"), str(params),
+           str(d / "stopped"), str(step)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=mpi_env())
+    assert proc.returncode == 0 and f"driver interrupted at step {step}" in proc.stdout, proc.stderr
+    shutil.copytree(d / "stopped", d / "to3")
+    run_ok(3, "run", "-o", d / "to3", "--restart")
 
 
 @pytest.fixture(scope="module")
@@ -205,14 +218,7 @@ def test_comoving_cooling_and_temperature_tracking_on_2_ranks_agree_with_serial(
     # its final value), continued on 3: the radiated energy, a per-rank sum in
     # each restart file, is summed over the files each rank reads, so the column goes on as the
     # run that was not stopped.
-    import shutil
-
-    cmd = [mpiexec(), "-n", "2", sys.executable, str(SCRIPTS / "driver_steps.py"), str(p),
-           str(tmp_path / "stopped"), "100"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=mpi_env())
-    assert proc.returncode == 0 and "driver interrupted at step 100" in proc.stdout, proc.stderr
-    shutil.copytree(tmp_path / "stopped", tmp_path / "to3")
-    run_ok(3, "run", "-o", tmp_path / "to3", "--restart")
+    stop_on_2_continue_on_3(p, tmp_path, 100)
     c = np.genfromtxt(tmp_path / "to3" / "statistics.csv", delimiter=",", names=True)
     np.testing.assert_array_equal(c["step"], a["step"])
     np.testing.assert_allclose(c["radiated"], a["radiated"], rtol=1e-9,
@@ -220,9 +226,50 @@ def test_comoving_cooling_and_temperature_tracking_on_2_ranks_agree_with_serial(
     assert_close(tmp_path / "serial", tmp_path / "to3")
 
 
+def test_star_formation_across_domains_and_on_another_rank_count(tmp_path):
+    """Springel & Hernquist (2003) star formation with cooling in a box that forms stars by z ~ 16
+    (2 x 8^3 in 2 Mpc/h, sigma_8 = 3): stopped on 2 ranks after the first stars (step 150 of
+    ~220), continued on 3. The gas, the star particles (positions, masses, formation times) and the
+    stellar-mass and SFR columns are the serial run's to round-off: the draws hash (seed, ID,
+    step), not the domain. Spawned IDs differ from the serial run's (per-rank streams) but are
+    unique over the ranks, before and after the restart on 3."""
+    from pesph.cli import main
+
+    assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
+                 "--power-model", "eh98", "--sigma-8", "3", "--seed", "3",
+                 "--output", str(tmp_path / "ics.hdf5")]) in (0, None)
+    p = box_params(tmp_path, "sf.yml", EXACT, TimeIntegration={"time_end": 0.07},
+                   Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
+                   Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
+                   StarFormation={"enabled": True}, Tracking={"accretion": False})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    stop_on_2_continue_on_3(p, tmp_path, 150)
+    assert_close(tmp_path / "serial", tmp_path / "to3")
+    types = ("PartType0", "PartType4")
+    ref = read_snapshot(tmp_path / "serial", 2, types)
+    got = read_snapshot(tmp_path / "to3", 2, types)
+    n_stars = len(ref[("PartType4", "ParticleIDs")])
+    assert n_stars >= 2
+    ids = got[("PartType4", "ParticleIDs")]
+    assert len(np.unique(ids)) == n_stars
+    assert not np.isin(ids, got[("PartType0", "ParticleIDs")]).any()
+    # the same stars, matched by formation time (the IDs differ by design)
+    r = np.argsort(ref[("PartType4", "StellarFormationTime")])
+    g = np.argsort(got[("PartType4", "StellarFormationTime")])
+    for k in ("StellarFormationTime", "Masses", "InitialMass", "Coordinates", "BirthDensity"):
+        x, y = ref[("PartType4", k)][r], got[("PartType4", k)][g]
+        assert np.abs(y - x).max() <= 1e-9 * np.abs(x).max(), k
+    a = np.genfromtxt(tmp_path / "serial" / "statistics.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "to3" / "statistics.csv", delimiter=",", names=True)
+    np.testing.assert_array_equal(b["step"], a["step"])
+    for k in ("stellar_mass", "stellar_mass_formed", "sfr_total_msun_per_yr"):
+        np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=1e-9 * np.abs(a[k]).max())
+
+
 def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
-    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True})
+    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True},
+                    Enrichment={"enabled": True})
     line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
-    assert "the subgrid modules (star_formation, tracking) do not run across domains yet" in line
-    assert "set Tracking.accretion: false" in line
+    assert "the subgrid modules (enrichment, tracking) do not run across domains yet" in line
+    assert "set Tracking.accretion: false" in line and "gas neighbours" in line
     assert not (tmp_path / "c" / "statistics.csv").exists()

@@ -165,6 +165,10 @@ class Engine {
   /// Apply the pending requests (called by step_finish; public for tests). Returns how many.
   std::size_t apply_lifecycle();
   std::uint64_t next_id = 0;  ///< ID of the next spawned particle (restart state)
+  /// Step between the IDs this engine gives spawned particles: 1 on one rank; the number of
+  /// ranks in a run across domains, each starting at its own offset, so that IDs are unique
+  /// over the ranks without communication (set by pesph.parallel.run).
+  std::uint64_t id_stride = 1;
   long long n_spawned = 0, n_converted = 0, n_removed = 0;
 
   // --- migration between domains (parallel/migrate.cpp, docs/mpi.md); between steps only ---

@@ -127,6 +127,9 @@ void bind_parallel(nb::class_<Engine>& cls) {
            "the distributed step's import_ghosts exchange); partial=True (ghosts only): the arrays "
            "given, at least pos, mass and type, the others zero (the tree walk's ghosts of "
            "collisionless particles).")
+      .def_rw("next_id", &Engine::next_id, "ID of the next spawned particle")
+      .def_rw("id_stride", &Engine::id_stride,
+              "step between spawned IDs (the number of ranks in a run across domains)")
       .def("update_ghosts", &update_ghosts, "idx"_a, "arrays"_a, "partial"_a = false,
            "Overwrite ghost rows idx with an export_particles dict (the update_ghosts exchange); "
            "partial: only the arrays given (the limiter's exchanges).")

@@ -53,7 +53,8 @@ std::uint64_t Engine::request_spawn(std::uint32_t parent, double mass, std::uint
   if (!(mass > 0.0) || !(mass < left))
     throw std::invalid_argument("request_spawn: mass must be in (0, " + std::to_string(left) +
                                 ") for particle ID " + std::to_string(p.ids[parent]) + " (convert it instead)");
-  const std::uint64_t id = next_id++;
+  const std::uint64_t id = next_id;
+  next_id += id_stride;
   pending_ops_.push_back({LifecycleOp::spawn, parent, new_type, mass, id, resolve_fields(p, set, "request_spawn")});
   return id;
 }

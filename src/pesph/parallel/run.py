@@ -208,9 +208,11 @@ class DistributedSimulation(Simulation):
 
         Across domains: the PM half of TreePM (its mesh summed over the ranks), cooling in
         comoving runs (the engine's C++ module, per particle on each rank's active gas; the
-        radiated energy summed in the statistics) and the maximum-temperature tracking (per
-        particle). The others keep state that does not yet migrate or reduce: star IDs and
-        stochastic spawning, FoF groups, star-to-gas transfers."""
+        radiated energy summed in the statistics), Springel & Hernquist (2003) star formation
+        (per particle; stochastic draws keyed by particle ID, spawned IDs from per-rank streams)
+        and the maximum-temperature tracking (per particle). Still on one rank: the winds and
+        accretion tracking (FoF galaxies inside the step), enrichment (star-to-gas transfers to
+        neighbours that may live on another rank)."""
         if module.name == "long_range_gravity":
             return None
         if module.name == "cooling":
@@ -218,10 +220,19 @@ class DistributedSimulation(Simulation):
                 return ("cooling outside comoving runs (or in the Python reference mode) keeps "
                         "mid-step bookkeeping by particle row")
             return None
+        if module.name == "star_formation":
+            # per particle on each rank's active gas; the draws hash (seed, ID, step), so they
+            # do not depend on the domains; spawned IDs come from per-rank streams
+            # (_spawn_ids_across_ranks)
+            return None
         if module.name == "tracking":
             if module.accretion:
                 return "accretion tracking finds FoF galaxies (set Tracking.accretion: false)"
             return None
+        if module.name == "winds":
+            return "winds find FoF galaxies inside the step"
+        if module.name == "enrichment":
+            return "enrichment gives star mass to gas neighbours that may be on another rank"
         return f"{module.name} keeps per-rank state that does not migrate or reduce yet"
 
     def _build_modules(self, setup, states) -> None:
@@ -234,13 +245,25 @@ class DistributedSimulation(Simulation):
                               f"across domains yet ({'; '.join(w for _, w in why)}; "
                               f"docs/mpi.md); run on one rank (started on {self.size} MPI ranks)")
 
-    def _modules_across_domains(self) -> None:
+    def _modules_across_domains(self, engine, keep_id_streams: bool = False) -> None:
         """Once the engine holds only this rank's domain (not before: the initial state is
         computed on every particle, on every rank, as the serial run does), the PM sums its
-        density mesh over the ranks."""
+        density mesh over the ranks, and spawned particles take IDs from per-rank streams."""
         for m in self.modules:
             if m.name == "long_range_gravity" and self.size > 1:
                 m.mesh_sum = self._mesh_sum
+        self._spawn_ids_across_ranks(engine, keep_id_streams)
+
+    def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
+        """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over
+        the ranks without communication. base = the largest next ID of any rank. ``keep``: a
+        restart on as many ranks continues each rank's own stream (bit for bit)."""
+        if keep:
+            e.id_stride = self.size
+            return
+        top = max(self.comm.allgather(int(e.next_id))) if self.size > 1 else int(e.next_id)
+        e.next_id = top + self.rank
+        e.id_stride = self.size
 
     def _mesh_sum(self, mesh: np.ndarray) -> None:
         """Replace this rank's PM density mesh by the sum over the ranks, in place."""
@@ -316,7 +339,7 @@ class DistributedSimulation(Simulation):
         self._check_supported()
         self.step_exchange = self._distribute(
             lambda: distribute(self.comm, engine, self._cubic_box(), par.halo_margin, par.memory_cap))
-        self._modules_across_domains()
+        self._modules_across_domains(engine)
         if self.rank == 0:
             counts = self.step_exchange.dec.count_per_domain()
             log.info("%d domains on the Morton curve: %d-%d particles each", self.size,
@@ -372,7 +395,7 @@ class DistributedSimulation(Simulation):
         step = DomainStep(self.comm, dec, self._cubic_box(), par.halo_margin)
         self._distribute(lambda: engine.set_exchange(step))
         self.step_exchange = step
-        self._modules_across_domains()
+        self._modules_across_domains(engine, keep_id_streams=same)
         if self.rank == 0:
             how = "the same domains" if same else f"domains cut again for {self.size} ranks"
             log.info("restarted from %s (%d rank%s) at t = %g, step %d, %s", where,
