@@ -85,8 +85,15 @@ def read_snapshot(directory, index: int, types=("PartType0",)) -> dict:
         with h5py.File(path, "r") as f:
             for pt in types:
                 if pt in f:
-                    for k in f[pt]:
-                        parts.setdefault((pt, k), []).append(f[pt][k][()])
+                    # every name (aliases of one dataset included), in subgroups too
+                    # (ElementAbundance/...)
+                    todo = [(k, f[pt][k]) for k in f[pt]]
+                    while todo:
+                        name, obj = todo.pop()
+                        if isinstance(obj, h5py.Group):
+                            todo += [(f"{name}/{k}", obj[k]) for k in obj]
+                        else:
+                            parts.setdefault((pt, name), []).append(obj[()])
     out = {k: np.concatenate(v) for k, v in parts.items()}
     res = {}
     for pt in types:

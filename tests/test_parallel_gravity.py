@@ -1,4 +1,4 @@
-"""TreePM gravity, comoving cooling and star formation across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
+"""TreePM gravity, comoving cooling, star formation and enrichment across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
 pesph run` of a 2 x 8^3 comoving box (gas and dark matter, z = 49 to 19, adiabatic or cooling)
 against the serial run, a restart set continued on other rank counts, and the configurations that
 still run only on one rank.
@@ -226,13 +226,15 @@ def test_comoving_cooling_and_temperature_tracking_on_2_ranks_agree_with_serial(
     assert_close(tmp_path / "serial", tmp_path / "to3")
 
 
-def test_star_formation_across_domains_and_on_another_rank_count(tmp_path):
-    """Springel & Hernquist (2003) star formation with cooling in a box that forms stars by z ~ 16
-    (2 x 8^3 in 2 Mpc/h, sigma_8 = 3): stopped on 2 ranks after the first stars (step 150 of
-    ~220), continued on 3. The gas, the star particles (positions, masses, formation times) and the
-    stellar-mass and SFR columns are the serial run's to round-off: the draws hash (seed, ID,
-    step), not the domain. Spawned IDs differ from the serial run's (per-rank streams) but are
-    unique over the ranks, before and after the restart on 3."""
+def test_star_formation_and_enrichment_across_domains_and_on_another_rank_count(tmp_path):
+    """Springel & Hernquist (2003) star formation, cooling and enrichment (SNII self-enrichment,
+    star-particle returns to their nearest gas) in a box that forms stars by z ~ 16 (2 x 8^3 in
+    2 Mpc/h, sigma_8 = 3): stopped on 2 ranks after the first stars (step 150 of ~220),
+    continued on 3. The gas (abundances included), the star particles (positions, masses,
+    formation times, abundances) and the stellar-mass, SFR and metal-mass columns are the serial
+    run's to round-off: the draws hash (seed, ID, step), not the domain. Spawned IDs differ from
+    the serial run's (per-rank streams) but are unique over the ranks, before and after the
+    restart on 3."""
     from pesph.cli import main
 
     assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
@@ -241,13 +243,20 @@ def test_star_formation_across_domains_and_on_another_rank_count(tmp_path):
     p = box_params(tmp_path, "sf.yml", EXACT, TimeIntegration={"time_end": 0.07},
                    Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
                    Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
-                   StarFormation={"enabled": True}, Tracking={"accretion": False})
+                   StarFormation={"enabled": True}, Enrichment={"enabled": True},
+                   Tracking={"accretion": False})
     run_ok(None, "run", p, "-o", tmp_path / "serial")
     stop_on_2_continue_on_3(p, tmp_path, 150)
     assert_close(tmp_path / "serial", tmp_path / "to3")
     types = ("PartType0", "PartType4")
     ref = read_snapshot(tmp_path / "serial", 2, types)
     got = read_snapshot(tmp_path / "to3", 2, types)
+    metals = [f"ElementAbundance/{e}" for e in ("Hydrogen", "Helium", "Carbon", "Oxygen",
+                                                "Silicon", "Iron")] + ["Metallicity"]
+    for k in metals + ["Masses", "StarFormationRate"]:
+        x, y = ref[("PartType0", k)], got[("PartType0", k)]
+        assert np.abs(y - x).max() <= 1e-9 * np.abs(x).max(), k
+    assert ref[("PartType0", "Metallicity")].max() > 0.0  # the gas was enriched
     n_stars = len(ref[("PartType4", "ParticleIDs")])
     assert n_stars >= 2
     ids = got[("PartType4", "ParticleIDs")]
@@ -256,20 +265,36 @@ def test_star_formation_across_domains_and_on_another_rank_count(tmp_path):
     # the same stars, matched by formation time (the IDs differ by design)
     r = np.argsort(ref[("PartType4", "StellarFormationTime")])
     g = np.argsort(got[("PartType4", "StellarFormationTime")])
-    for k in ("StellarFormationTime", "Masses", "InitialMass", "Coordinates", "BirthDensity"):
+    for k in ["StellarFormationTime", "Masses", "InitialMass", "Coordinates",
+              "BirthDensity"] + metals:
         x, y = ref[("PartType4", k)][r], got[("PartType4", k)][g]
         assert np.abs(y - x).max() <= 1e-9 * np.abs(x).max(), k
     a = np.genfromtxt(tmp_path / "serial" / "statistics.csv", delimiter=",", names=True)
     b = np.genfromtxt(tmp_path / "to3" / "statistics.csv", delimiter=",", names=True)
     np.testing.assert_array_equal(b["step"], a["step"])
-    for k in ("stellar_mass", "stellar_mass_formed", "sfr_total_msun_per_yr"):
+    for k in ("stellar_mass", "stellar_mass_formed", "sfr_total_msun_per_yr", "metal_mass",
+              "metal_mass_stars"):
         np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=1e-9 * np.abs(a[k]).max())
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_star_returns_reach_gas_on_other_ranks(ranks):
+    """The enrichment returns of stars on and near domain boundaries and periodic faces go to
+    their nearest gas over all ranks exactly as the serial transfer (tests/mpi/
+    enrichment_vs_serial.py: masses, velocities, abundances to 1e-12; mass and momentum
+    conserved), and part of them does cross ranks."""
+    proc = subprocess.run([mpiexec(), "-n", str(ranks), sys.executable,
+                           str(SCRIPTS / "enrichment_vs_serial.py"), "32"],
+                          capture_output=True, text=True, timeout=300, env=mpi_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = proc.stdout.strip().splitlines()[-1]
+    assert "agree with serial" in line and int(line.split()[-1]) > 0, line
 
 
 def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
     sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True},
-                    Enrichment={"enabled": True})
+                    Winds={"model": "ezw"})
     line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
-    assert "the subgrid modules (enrichment, tracking) do not run across domains yet" in line
-    assert "set Tracking.accretion: false" in line and "gas neighbours" in line
+    assert "the subgrid modules (winds, tracking) do not run across domains yet" in line
+    assert "set Tracking.accretion: false" in line and "FoF galaxies inside the step" in line
     assert not (tmp_path / "c" / "statistics.csv").exists()

@@ -14,6 +14,7 @@
 #include "bindings_views.hpp"
 #include "pesph/engine.hpp"
 #include "pesph/parallel/halo.hpp"
+#include "pesph/subgrid/enrichment.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -156,6 +157,28 @@ void bind_parallel(nb::class_<Engine>& cls) {
            "Run the following steps across domains: fn(engine, stage, value) -> int is called at the exchange "
            "points (Engine.ExchangeStage; pesph.parallel.step); None: back to a serial step.")
       .def_prop_ro("distributed", &Engine::distributed)
+      .def_prop_ro("vel_kicked", [](Engine& e) { return pesph::bindings::view(e, e.p.vel, 3); }, nb::keep_alive<0, 1>(),
+                   "velocities at the last kick (Engine.vel: predicted to the current time)")
+      .def("enrichment_deposit",
+           [](Engine& e, const std::vector<std::uint32_t>& gas, const std::vector<double>& dm,
+              const std::vector<double>& d_el, const std::vector<double>& v, const std::vector<double>& vpred) {
+             pesph::enrichment_deposit(e.p, gas, dm, d_el, v, vpred);
+           },
+           "gas"_a, "dm"_a, "d_el"_a, "v"_a, "vpred"_a,
+           "Mix stellar returns into gas rows (cpp/include/pesph/subgrid/enrichment.hpp; d_el: 7 element "
+           "masses per deposit, v and vpred: 3 per deposit, flattened); between steps.")
+      .def("take_mass",
+           [](Engine& e, const std::vector<std::uint32_t>& rows, const std::vector<double>& amount) {
+             if (amount.size() != rows.size()) throw std::invalid_argument("take_mass: one amount per row");
+             for (std::size_t k = 0; k < rows.size(); ++k) {
+               if (rows[k] >= e.p.n) throw std::out_of_range("take_mass: row out of range");
+               if (!(e.p.mass[rows[k]] - amount[k] > 0.0))
+                 throw std::invalid_argument("take_mass: particle ID " + std::to_string(e.p.ids[rows[k]]) +
+                                             " would have no mass left");
+             }
+             for (std::size_t k = 0; k < rows.size(); ++k) e.p.mass[rows[k]] -= amount[k];
+           },
+           "rows"_a, "amount"_a, "Subtract code mass from particle rows (the stars' side of a return); between steps.")
       .def_prop_ro("ghost", [](Engine& e) { return pesph::bindings::view(e, e.p.ghost, 1); }, nb::keep_alive<0, 1>(),
                    "1 for ghost rows (copies of other domains' particles, inside a distributed step)")
       .def("remove_ghosts", &Engine::remove_ghosts, nb::call_guard<nb::gil_scoped_release>())

@@ -25,6 +25,10 @@
 // and force evaluation and the tree is refreshed at the next step.
 //
 // Parameters: n_ngb (gas neighbours per star, >= 1).
+//
+// Across MPI domains (Engine::distributed) the nearest gas may live on other ranks: the module
+// then leaves the pending returns in the star fields, and pesph.parallel.enrichment moves them
+// after the step with the same neighbour choice and weights, mixing through enrichment_deposit.
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -33,12 +37,13 @@
 #include <vector>
 
 #include "pesph/engine.hpp"
+#include "pesph/subgrid/enrichment.hpp"
 #include "pesph/subgrid/module.hpp"
 
 namespace pesph {
 namespace {
 
-constexpr int n_el = 7;  // H, He, C, O, Si, Fe, total metals (mass fractions on gas and stars)
+constexpr int n_el = enrichment_n_elements;  // H, He, C, O, Si, Fe, total metals (mass fractions on gas and stars)
 const std::array<const char*, n_el> abundance_names = {
     "ElementAbundance/Hydrogen", "ElementAbundance/Helium", "ElementAbundance/Carbon", "ElementAbundance/Oxygen",
     "ElementAbundance/Silicon",  "ElementAbundance/Iron",   "Metallicity"};
@@ -67,6 +72,7 @@ class Enrichment final : public SubgridModule {
   std::string name() const override { return "enrichment"; }
 
   void after_step(Engine& e) override {
+    if (e.distributed()) return;  // pesph.parallel.enrichment moves the returns across domains
     Particles& p = e.p;
     double* pend_m = field_data(p, "EnrichmentPendingMass");
     std::vector<std::uint32_t> src;
@@ -74,8 +80,6 @@ class Enrichment final : public SubgridModule {
       if (!p.is_gas(i) && pend_m[i] > 0.0) src.push_back(i);
     last_sources_ = double(src.size());
     if (src.empty()) return;
-    std::array<double*, n_el> X{};
-    for (int k = 0; k < n_el; ++k) X[k] = field_data(p, abundance_names[k]);
     std::array<double*, n_el - 1> pend{};
     for (int k = 0; k < n_el - 1; ++k) pend[k] = field_data(p, pending_names[k]);
     std::vector<std::size_t> off;
@@ -83,6 +87,8 @@ class Enrichment final : public SubgridModule {
     std::vector<double> w, H;
     e.nearest_gas_weights(src, n_ngb_, off, j, w, H);
     const bool has_vpred = p.vpred.size() == p.vel.size();
+    std::vector<double> dm, d_el, v, vpred;
+    std::vector<std::uint32_t> gas;
     for (std::size_t k = 0; k < src.size(); ++k) {
       if (off[k + 1] == off[k]) continue;  // no gas at all: keep the pending return
       const std::uint32_t s = src[k];
@@ -90,22 +96,27 @@ class Enrichment final : public SubgridModule {
       std::array<double, n_el> dEl{};
       for (int q = 1; q < n_el; ++q) dEl[q] = pend[q - 1][s];
       dEl[0] = dM - dEl[1] - dEl[n_el - 1];  // hydrogen: the rest of the ejecta
+      const std::size_t m = off[k + 1] - off[k];
+      gas.assign(j.begin() + std::ptrdiff_t(off[k]), j.begin() + std::ptrdiff_t(off[k + 1]));
+      dm.resize(m);
+      d_el.resize(m * n_el);
+      v.resize(3 * m);
+      vpred.resize(3 * m);
       double given = 0.0;
-      for (std::size_t q = off[k]; q < off[k + 1]; ++q) {
-        const std::uint32_t g = j[q];
-        const double dm = w[q] * dM;
-        const double m_old = p.mass[g];
-        const double m_new = m_old + dm;
-        const double inv = 1.0 / m_new;
-        for (int el = 0; el < n_el; ++el) X[el][g] = (m_old * X[el][g] + w[q] * dEl[el]) * inv;
-        for (int d = 0; d < 3; ++d) {
-          p.vel[3 * g + d] = (m_old * p.vel[3 * g + d] + dm * p.vel[3 * s + d]) * inv;
-          if (has_vpred) p.vpred[3 * g + d] = (m_old * p.vpred[3 * g + d] + dm * p.vpred[3 * s + d]) * inv;
+      for (std::size_t q = 0; q < m; ++q) {
+        const double wq = w[off[k] + q];
+        dm[q] = wq * dM;
+        for (int el = 0; el < n_el; ++el) {
+          d_el[n_el * q + el] = wq * dEl[el];
+          returned_el_[el] += wq * dEl[el];
         }
-        p.mass[g] = m_new;
-        given += dm;
-        for (int el = 0; el < n_el; ++el) returned_el_[el] += w[q] * dEl[el];
+        for (int d = 0; d < 3; ++d) {
+          v[3 * q + d] = p.vel[3 * s + d];
+          vpred[3 * q + d] = has_vpred ? p.vpred[3 * s + d] : p.vel[3 * s + d];
+        }
+        given += dm[q];
       }
+      enrichment_deposit(p, gas, dm, d_el, v, vpred);
       p.mass[s] -= given;
       returned_mass_ += given;
       ++events_;
@@ -135,6 +146,35 @@ class Enrichment final : public SubgridModule {
   double returned_mass_ = 0.0, events_ = 0.0, last_sources_ = 0.0;
   std::array<double, n_el> returned_el_{};
 };
+
+}  // namespace
+
+void enrichment_deposit(Particles& p, const std::vector<std::uint32_t>& gas, const std::vector<double>& dm,
+                        const std::vector<double>& d_el, const std::vector<double>& v,
+                        const std::vector<double>& vpred) {
+  const std::size_t m = gas.size();
+  if (dm.size() != m || d_el.size() != n_el * m || v.size() != 3 * m || vpred.size() != 3 * m)
+    throw std::invalid_argument("enrichment_deposit: need dm, 7 element masses and two velocities per deposit");
+  std::array<double*, n_el> X{};
+  for (int k = 0; k < n_el; ++k) X[k] = field_data(p, abundance_names[k]);
+  const bool has_vpred = p.vpred.size() == p.vel.size();
+  for (std::size_t q = 0; q < m; ++q) {
+    const std::uint32_t g = gas[q];
+    if (g >= p.n || !p.is_gas(g))
+      throw std::invalid_argument("enrichment_deposit: row " + std::to_string(g) + " is not a gas particle");
+    const double m_old = p.mass[g];
+    const double m_new = m_old + dm[q];
+    const double inv = 1.0 / m_new;
+    for (int el = 0; el < n_el; ++el) X[el][g] = (m_old * X[el][g] + d_el[n_el * q + el]) * inv;
+    for (int d = 0; d < 3; ++d) {
+      p.vel[3 * g + d] = (m_old * p.vel[3 * g + d] + dm[q] * v[3 * q + d]) * inv;
+      if (has_vpred) p.vpred[3 * g + d] = (m_old * p.vpred[3 * g + d] + dm[q] * vpred[3 * q + d]) * inv;
+    }
+    p.mass[g] = m_new;
+  }
+}
+
+namespace {
 
 const RegisterModule registered("enrichment",
                                 [](const ModuleParams& prm) { return std::make_unique<Enrichment>(prm); });

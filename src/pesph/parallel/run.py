@@ -210,9 +210,9 @@ class DistributedSimulation(Simulation):
         comoving runs (the engine's C++ module, per particle on each rank's active gas; the
         radiated energy summed in the statistics), Springel & Hernquist (2003) star formation
         (per particle; stochastic draws keyed by particle ID, spawned IDs from per-rank streams)
-        and the maximum-temperature tracking (per particle). Still on one rank: the winds and
-        accretion tracking (FoF galaxies inside the step), enrichment (star-to-gas transfers to
-        neighbours that may live on another rank)."""
+        the maximum-temperature tracking (per particle) and enrichment (the star-to-gas returns
+        moved over all ranks after the step, pesph.parallel.enrichment). Still on one rank: the
+        winds and accretion tracking (FoF galaxies inside the step)."""
         if module.name == "long_range_gravity":
             return None
         if module.name == "cooling":
@@ -220,10 +220,11 @@ class DistributedSimulation(Simulation):
                 return ("cooling outside comoving runs (or in the Python reference mode) keeps "
                         "mid-step bookkeeping by particle row")
             return None
-        if module.name == "star_formation":
-            # per particle on each rank's active gas; the draws hash (seed, ID, step), so they
-            # do not depend on the domains; spawned IDs come from per-rank streams
-            # (_spawn_ids_across_ranks)
+        if module.name in ("enrichment", "star_formation"):
+            # star formation: per particle on each rank's active gas; the draws hash (seed, ID,
+            # step), so they do not depend on the domains; spawned IDs come from per-rank
+            # streams (_spawn_ids_across_ranks). Enrichment: self-enrichment per particle, the
+            # star returns over all ranks after the step (_enrichment_returns)
             return None
         if module.name == "tracking":
             if module.accretion:
@@ -231,8 +232,6 @@ class DistributedSimulation(Simulation):
             return None
         if module.name == "winds":
             return "winds find FoF galaxies inside the step"
-        if module.name == "enrichment":
-            return "enrichment gives star mass to gas neighbours that may be on another rank"
         return f"{module.name} keeps per-rank state that does not migrate or reduce yet"
 
     def _build_modules(self, setup, states) -> None:
@@ -252,7 +251,18 @@ class DistributedSimulation(Simulation):
         for m in self.modules:
             if m.name == "long_range_gravity" and self.size > 1:
                 m.mesh_sum = self._mesh_sum
+            if m.name == "enrichment":
+                m.across_domains = self._enrichment_returns(int(m.section.n_ngb))
         self._spawn_ids_across_ranks(engine, keep_id_streams)
+
+    def _enrichment_returns(self, n_ngb: int):
+        """The star-to-gas returns of the enrichment module over all ranks, on the current
+        domains (they change with repartitioning)."""
+        from pesph.parallel.enrichment import return_to_gas
+
+        kernel = self.config.Kernel.name
+        return lambda eng: return_to_gas(self.comm, eng, self.step_exchange.dec,
+                                         self._cubic_box(), n_ngb, kernel)
 
     def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
         """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over
