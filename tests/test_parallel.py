@@ -260,7 +260,7 @@ def test_distributed_step_with_open_boundaries_on_one_rank():
     np.testing.assert_allclose(np.asarray(b.pos)[ob], np.asarray(a.pos)[oa], rtol=0, atol=1e-12)
 
 
-def test_wake_between_steps_of_a_distributed_run_calls_no_exchange():
+def test_wake_between_steps_of_a_distributed_run_is_collective():
     from engine_helpers import engine, lattice, params
     from pesph.parallel.step import DomainStep, distribute
 
@@ -276,8 +276,9 @@ def test_wake_between_steps_of_a_distributed_run_calls_no_exchange():
     e.step()
     assert {0, 1, 2, 3, 4, 5} <= set(calls)  # the step's exchange points, limiter included
     calls.clear()
-    e.wake(np.arange(5, dtype=np.uint32))  # one rank's feedback: no collective call
-    assert calls == []
+    e.wake(np.arange(5, dtype=np.uint32))  # feedback: collective, with the step's exchanges
+    assert {8, 1, 2, 3} <= set(calls)  # wake_sum, import_ghosts, check_ghosts, update_ghosts
+    assert not np.asarray(e.ghost).any()  # the wake's ghosts are gone again
     e.step()
     assert calls
     e.set_exchange(None)

@@ -1,4 +1,4 @@
-"""TreePM gravity, comoving cooling, star formation and enrichment across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
+"""TreePM gravity, comoving cooling, star formation, enrichment and winds across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
 pesph run` of a 2 x 8^3 comoving box (gas and dark matter, z = 49 to 19, adiabatic or cooling)
 against the serial run, a restart set continued on other rank counts, and the configurations that
 still run only on one rank.
@@ -76,6 +76,22 @@ def stop_on_2_continue_on_3(params: Path, d: Path, step: int) -> None:
     assert proc.returncode == 0 and f"driver interrupted at step {step}" in proc.stdout, proc.stderr
     shutil.copytree(d / "stopped", d / "to3")
     run_ok(3, "run", "-o", d / "to3", "--restart")
+
+
+def star_forming_box(d: Path, name: str, **sections) -> Path:
+    """A box that forms stars by z ~ 16: 2 x 8^3 in 2 Mpc/h with sigma_8 = 3, z = 49 to 13.3
+    (~220 steps), cooling, star formation and enrichment (accretion tracking off), plus
+    `sections`; its IC file is written into d."""
+    from pesph.cli import main
+
+    assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
+                 "--power-model", "eh98", "--sigma-8", "3", "--seed", "3",
+                 "--output", str(d / "ics.hdf5")]) in (0, None)
+    return box_params(d, name, EXACT, TimeIntegration={"time_end": 0.07},
+                      Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
+                      Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
+                      StarFormation={"enabled": True}, Enrichment={"enabled": True},
+                      Tracking={"accretion": False}, **sections)
 
 
 @pytest.fixture(scope="module")
@@ -235,16 +251,7 @@ def test_star_formation_and_enrichment_across_domains_and_on_another_rank_count(
     run's to round-off: the draws hash (seed, ID, step), not the domain. Spawned IDs differ from
     the serial run's (per-rank streams) but are unique over the ranks, before and after the
     restart on 3."""
-    from pesph.cli import main
-
-    assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
-                 "--power-model", "eh98", "--sigma-8", "3", "--seed", "3",
-                 "--output", str(tmp_path / "ics.hdf5")]) in (0, None)
-    p = box_params(tmp_path, "sf.yml", EXACT, TimeIntegration={"time_end": 0.07},
-                   Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
-                   Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
-                   StarFormation={"enabled": True}, Enrichment={"enabled": True},
-                   Tracking={"accretion": False})
+    p = star_forming_box(tmp_path, "sf.yml")
     run_ok(None, "run", p, "-o", tmp_path / "serial")
     stop_on_2_continue_on_3(p, tmp_path, 150)
     assert_close(tmp_path / "serial", tmp_path / "to3")
@@ -277,6 +284,37 @@ def test_star_formation_and_enrichment_across_domains_and_on_another_rank_count(
         np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=1e-9 * np.abs(a[k]).max())
 
 
+def test_ezw_winds_across_domains_agree_with_serial(tmp_path):
+    """ezw winds (Huang et al. 2019 eqs. 24-26) with star formation and enrichment on 2 ranks:
+    the on-the-fly FoF galaxy masses over all ranks (pesph.parallel.fof.group_masses), the
+    launches (hash draws of ID and step) and the collective wake of the launched particles.
+    The same particles are launched at the same times with the same galaxy masses and launched
+    mass, and the gas agrees with the serial run to round-off (1e-9 of each field's largest
+    value). The star returns must reach the gas at the serial point of the step, before the
+    launches read the masses (a return applied after a kick mixes the kick into the star's
+    ejecta: 1e-8 of the largest velocity)."""
+    p = star_forming_box(tmp_path, "winds.yml", Winds={"model": "ezw"})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    run_ok(2, "run", p, "-o", tmp_path / "r2")
+    ref = read_snapshot(tmp_path / "serial", 2)
+    got = read_snapshot(tmp_path / "r2", 2)
+    np.testing.assert_array_equal(got[("PartType0", "ParticleIDs")],
+                                  ref[("PartType0", "ParticleIDs")])
+    np.testing.assert_array_equal(got[("PartType0", "WindFlag")], ref[("PartType0", "WindFlag")])
+    assert ref[("PartType0", "WindFlag")].sum() >= 3  # winds were launched
+    for k in ("WindLaunchTime", "GalaxyMass"):
+        x, y = ref[("PartType0", k)], got[("PartType0", k)]
+        assert np.abs(y - x).max() <= 1e-12 * np.abs(x).max(), k
+    for k in ("Coordinates", "Velocities", "Density", "Entropies", "Masses", "Metallicity",
+              "DelayTime", "StarFormationRate"):
+        x, y = ref[("PartType0", k)], got[("PartType0", k)]
+        assert np.abs(y - x).max() <= 1e-9 * max(np.abs(x).max(), 1e-300), k
+    a = np.genfromtxt(tmp_path / "serial" / "statistics.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "r2" / "statistics.csv", delimiter=",", names=True)
+    np.testing.assert_array_equal(b["wind_launches"], a["wind_launches"])
+    np.testing.assert_allclose(b["wind_mass_launched"], a["wind_mass_launched"], rtol=1e-9)
+
+
 @pytest.mark.parametrize("ranks", [2, 3])
 def test_star_returns_reach_gas_on_other_ranks(ranks):
     """The enrichment returns of stars on and near domain boundaries and periodic faces go to
@@ -295,6 +333,6 @@ def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path)
     sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True},
                     Winds={"model": "ezw"})
     line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
-    assert "the subgrid modules (winds, tracking) do not run across domains yet" in line
-    assert "set Tracking.accretion: false" in line and "FoF galaxies inside the step" in line
+    assert "the subgrid modules (tracking) do not run across domains yet" in line
+    assert "set Tracking.accretion: false" in line
     assert not (tmp_path / "c" / "statistics.csv").exists()

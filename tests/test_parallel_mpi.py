@@ -144,14 +144,15 @@ def test_hydro_across_domains_agrees_with_serial(tmp_path):
     30 steps at 1, 2 and 3 ranks agree with the serial engine to 1e-9 of each field's largest
     value (checked in the script: round-off from the tree rebuilt every step; the time-bins, step
     starts and the number of wake-ups exactly), with migrations inside the step, and are
-    bit-identical to each other."""
+    bit-identical to each other. Twice, particles by the x = 0.5 cut are woken between steps
+    (Engine.wake, the winds' feedback hook; collective across domains)."""
     import numpy as np
 
     results = []
     for ranks in (1, 2, 3):
         out = run_mpi(ranks, "hydro_vs_serial.py", "density-entropy", "cubic", 32, 30, 20,
-                      tmp_path / f"r{ranks}.npz", "limiter")
-        assert "hydro ok" in out and " 0 woken" not in out
+                      tmp_path / f"r{ranks}.npz", "limiter", "wake")
+        assert "hydro ok" in out and " 0 woken" not in out and " 0 fed back" not in out
         if ranks > 1:
             assert " 0 migrated" not in out  # particles did cross domain boundaries
         results.append(np.load(tmp_path / f"r{ranks}.npz"))
@@ -161,9 +162,12 @@ def test_hydro_across_domains_agrees_with_serial(tmp_path):
 
 
 def test_pesph_across_three_domains_agrees_with_serial(tmp_path):
+    """PESPH with feedback wake-ups: the pressure sums Y of the gas around a woken particle are
+    recomputed by their owners, wherever they live."""
     out = run_mpi(3, "hydro_vs_serial.py", "pressure-entropy", "quintic", 64, 30, 20,
-                  tmp_path / "p.npz", "limiter")
+                  tmp_path / "p.npz", "limiter", "wake")
     assert "hydro ok" in out and " 0 woken" not in out and " 0 migrated" not in out
+    assert " 0 fed back" not in out
 
 
 @pytest.mark.parametrize("ranks,n", [(2, 16), (3, 17)])

@@ -6,7 +6,7 @@ import numpy as np
 
 from pesph.analysis.fof import friends_of_friends
 from pesph.parallel import world
-from pesph.parallel.fof import distributed_fof
+from pesph.parallel.fof import distributed_fof, group_masses
 
 comm = world()
 rank, size = comm.Get_rank(), comm.Get_size()
@@ -34,5 +34,11 @@ np.testing.assert_array_equal(cat.count, serial.count)
 np.testing.assert_allclose(cat.centre_of_mass, serial.centre_of_mass, atol=1e-12 * L)
 np.testing.assert_allclose(cat.velocity, serial.velocity, rtol=1e-12, atol=1e-13)
 np.testing.assert_array_equal(gid, serial.group_id[mine])
+# the winds' per-particle group masses (every group, lone particles their own mass) against
+# the serial FoF of the whole set with no size cut
+link = serial.linking_length
+every = friends_of_friends(pos, L, linking_length=link, mass=mass, min_members=1)
+gm = group_masses(comm, pos[mine], ids[mine], mass[mine], L, link)
+np.testing.assert_allclose(gm, every.mass[every.group_id[mine]], rtol=1e-13)
 if rank == 0:
     print(f"fof ok: {len(cat)} groups on {size} ranks")

@@ -1,6 +1,9 @@
 """A Sedov-like blast in a periodic box stepped across domains against the serial engine: after
 a fixed number of steps every particle's state agrees with the serial run to round-off.
-argv: formulation kernel n_ngb steps bulk-speed [output.npz [limiter]]. Run by tests/test_parallel_mpi.py under mpiexec."""
+argv: formulation kernel n_ngb steps bulk-speed [output.npz [limiter] [wake]]. With "wake",
+half-way through, particles near the first Morton cuts and elsewhere are woken between steps
+(Engine.wake, the feedback hook of the winds): collective across domains, where their density
+and force see their neighbours on other ranks. Run by tests/test_parallel_mpi.py under mpiexec."""
 import sys
 
 import numpy as np
@@ -41,9 +44,18 @@ serial = make()
 dist = make()
 ex = distribute(comm, dist, 1.0)
 woken_serial = woken_dist = 0
-for _ in range(steps):
+n_fed = 0
+for k in range(steps):
     woken_serial += int(serial.step()["n_woken"])
     woken_dist += int(dist.step()["n_woken"])
+    if "wake" in sys.argv[7:] and k in (steps // 3, steps // 2):
+        # every 5th particle within two spacings of the x = 0.5 cut, and a few others
+        sp = np.asarray(serial.pos)
+        sid = np.asarray(serial.ids)
+        fed = np.sort(sid[((np.abs(sp[:, 0] - 0.5) < 2.0 / n1) & (sid % 5 == 0)) | (sid % 97 == 0)])
+        n_fed += len(fed)
+        serial.wake(np.flatnonzero(np.isin(sid, fed)).astype(np.uint32))
+        dist.wake(np.flatnonzero(np.isin(np.asarray(dist.ids), fed)).astype(np.uint32))
 woken_dist = comm.allreduce(woken_dist)
 assert woken_dist == woken_serial, (woken_dist, woken_serial)  # the limiter's wake-ups, summed
 assert dist.ti_current == serial.ti_current and dist.step_count == serial.step_count
@@ -71,4 +83,5 @@ if rank == 0 and len(sys.argv) > 6:
 if rank == 0:
     print(f"hydro ok: {size} ranks, {steps} steps, worst relative difference "
           f"{max(worst.values()):.2e} ({max(worst, key=worst.get)}), ghost traffic "
-          f"{ghost_bytes / steps / 1024:.1f} KiB/step, {ex.n_migrated} migrated, {woken_serial} woken")
+          f"{ghost_bytes / steps / 1024:.1f} KiB/step, {ex.n_migrated} migrated, {woken_serial} woken, "
+          f"{n_fed} fed back")

@@ -1,12 +1,14 @@
 """Cosmic SFR density and stellar mass of star-forming runs from their snapshots and statistics.
 
-    python tools/validation/sfrd_runs.py RUN [RUN...] --out FIGURE.png
+    python tools/validation/sfrd_runs.py RUN [RUN...] --out FIGURE.png [--numbers OLD.json]
 
 SFRD: the sum of the gas StarFormationRate of each snapshot over the comoving volume; stellar
 mass density: statistics.csv ``stellar_mass`` (every step) over the volume; both against Madau &
 Dickinson (2014) eq. 15 (x 0.63 for the Chabrier IMF of Huang et al. 2019). Runs are labelled by
 their directory name. Writes FIGURE.png and FIGURE.json (the numbers). The SO-halo split and the
 catalogue-based figures are ``pesph figures sfrd`` / ``pesph figures all``.
+``--numbers OLD.json``: also plot the runs recorded in the FIGURE.json of an earlier call (runs
+whose outputs are no longer at hand), before the RUN directories.
 """
 
 from __future__ import annotations
@@ -50,15 +52,22 @@ def run_numbers(run: str) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("runs", nargs="+")
+    p.add_argument("runs", nargs="*")
     p.add_argument("--out", required=True)
+    p.add_argument("--numbers", help="FIGURE.json of an earlier call: its runs are plotted too")
     a = p.parse_args(argv)
+    if not a.runs and not a.numbers:
+        p.error("give run directories or --numbers")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = {os.path.basename(os.path.normpath(r)): run_numbers(r) for r in a.runs}
+    data = {}
+    if a.numbers:
+        with open(a.numbers) as fh:
+            data.update(json.load(fh))
+    data.update({os.path.basename(os.path.normpath(r)): run_numbers(r) for r in a.runs})
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     zz = np.linspace(0.0, 8.0, 200)
     md = 0.63 * 0.015 * (1 + zz) ** 2.7 / (1 + ((1 + zz) / 2.9) ** 5.6)

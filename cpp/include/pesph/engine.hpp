@@ -192,8 +192,17 @@ class Engine {
   /// limiter_limits (the bin limits found for ghosts go to their owners: limiter_limit_),
   /// limiter_round (ghosts of particles woken in the round take their new bins and become
   /// sources, limiter_source_; returns the number woken over all ranks).
+  /// Engine::wake across domains (parallel/ghosts.cpp wake_across_domains): wake_sum (returns the
+  /// sum of value over all ranks), import_ghosts with value 1 (the SPH halo of the woken gas only:
+  /// no migration, no gravity ghosts), wake_near (PESPH: ghosts marked active = 2, gas whose
+  /// pressure sum holds a woken particle, are marked active at their owners); enrichment_returns
+  /// (the enrichment module's after_step: the pending star returns moved over all ranks).
   enum ExchangeStage : int { sync_tick = 0, import_ghosts = 1, check_ghosts = 2, update_ghosts = 3,
-                             limiter_begin = 4, limiter_sum = 5, limiter_limits = 6, limiter_round = 7 };
+                             limiter_begin = 4, limiter_sum = 5, limiter_limits = 6, limiter_round = 7,
+                             wake_sum = 8, wake_near = 9, enrichment_returns = 10 };
+  /// Call the exchange at `stage` (0 without one): the C++ modules' collective points, e.g.
+  /// enrichment_returns (the star-to-gas returns over all ranks, pesph.parallel.enrichment).
+  long long exchange_call(int stage, long long value) { return exchange_ ? exchange_(stage, value) : 0; }
   std::vector<timebin_t> limiter_limit_;    ///< per row: the bin limit found in the current round
   std::vector<std::uint8_t> limiter_source_;  ///< per row: a source of the current round
   using ExchangeFn = std::function<long long(int, long long)>;
@@ -203,6 +212,8 @@ class Engine {
   bool distributed() const { return bool(exchange_); }
   /// Remove every ghost and rebuild the tree.
   void remove_ghosts();
+  /// Engine::wake in a distributed step: collective (every rank calls it, idx maybe empty).
+  void wake_across_domains(const std::vector<std::uint32_t>& idx);
 
   // --- source -> gas neighbour primitives (neighbours.cpp) ---
   /// Gas neighbours j of each source particle s with r_sj < radius[k] (sources of any type; a

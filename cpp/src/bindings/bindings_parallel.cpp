@@ -157,6 +157,8 @@ void bind_parallel(nb::class_<Engine>& cls) {
            "Run the following steps across domains: fn(engine, stage, value) -> int is called at the exchange "
            "points (Engine.ExchangeStage; pesph.parallel.step); None: back to a serial step.")
       .def_prop_ro("distributed", &Engine::distributed)
+      .def_prop_ro("active_flags", [](Engine& e) { return pesph::bindings::view<std::uint8_t, true>(e, e.p.active, 1); },
+                   nb::keep_alive<0, 1>(), "writable view of the active flags (the exchanges of Engine.wake)")
       .def_prop_ro("vel_kicked", [](Engine& e) { return pesph::bindings::view(e, e.p.vel, 3); }, nb::keep_alive<0, 1>(),
                    "velocities at the last kick (Engine.vel: predicted to the current time)")
       .def("enrichment_deposit",

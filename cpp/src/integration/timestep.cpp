@@ -54,6 +54,13 @@ void for_each_pair(const Engine& e, Source is_source, F&& f) {
 
 }  // namespace
 
+void pairs_of_sources(const Engine& e, const std::vector<std::uint8_t>& source,
+                      std::vector<std::uint8_t>& near) {
+  near.assign(e.p.n, 0);
+  for_each_pair(e, [&](std::uint32_t i) { return source[i] != 0; },
+                [&](int, std::uint32_t, std::uint32_t k, double) { near[k] = 1; });  // a flag: races are benign
+}
+
 void Engine::update_viscosity(std::size_t i, double dt) {
   // The switches work in physical units (hydro/viscosity.hpp): c and H from the comoving values.
   viscosity::State s;
@@ -259,12 +266,13 @@ void Engine::wake(const std::vector<std::uint32_t>& idx) {
   // more than limiter_bins above it are then woken by the limiter cascade (with their old accelerations: they were not hit by the feedback).
   for (auto j : idx)
     if (j >= p.n) throw std::out_of_range("wake: particle index " + std::to_string(j) + " out of range");
+  // Across domains the neighbours may live on other ranks: a collective version with the
+  // exchanges of the step (parallel/ghosts.cpp); every rank calls wake, with its own particles.
+  if (exchange_) {
+    wake_across_domains(idx);
+    return;
+  }
   if (idx.empty()) return;
-  // In a distributed step wake() is called by one rank alone: the recomputation and the cascade
-  // stay on this rank (no collective exchanges; ghosts are gone between steps, so a woken
-  // particle's remote neighbours are missing from its recomputed force: docs/mpi.md).
-  ExchangeFn collective = std::move(exchange_);
-  exchange_ = nullptr;
   for (auto j : idx) close_step_now(j);
   std::fill(p.active.begin(), p.active.end(), 0);
   bool any_gas = false;
@@ -299,7 +307,6 @@ void Engine::wake(const std::vector<std::uint32_t>& idx) {
   for (auto j : idx) open_step_now(j, std::min(p.bin[j], criteria_bin(j)));
   if (prm.time_integration.limiter) limiter_wakeup();
   std::fill(p.active.begin(), p.active.end(), 0);
-  exchange_ = std::move(collective);
 }
 
 void Engine::set_u(const std::vector<std::uint32_t>& idx, const std::vector<double>& u_new) {

@@ -27,8 +27,8 @@
 // Parameters: n_ngb (gas neighbours per star, >= 1).
 //
 // Across MPI domains (Engine::distributed) the nearest gas may live on other ranks: the module
-// then leaves the pending returns in the star fields, and pesph.parallel.enrichment moves them
-// after the step with the same neighbour choice and weights, mixing through enrichment_deposit.
+// then calls the exchange (enrichment_returns), where pesph.parallel.enrichment moves the
+// pending returns with the same neighbour choice and weights, mixing through enrichment_deposit.
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -72,7 +72,13 @@ class Enrichment final : public SubgridModule {
   std::string name() const override { return "enrichment"; }
 
   void after_step(Engine& e) override {
-    if (e.distributed()) return;  // pesph.parallel.enrichment moves the returns across domains
+    if (e.distributed()) {
+      // the nearest gas may be on other ranks: pesph.parallel.enrichment moves the returns, here,
+      // where the serial transfer happens (before the modules after this one, e.g. the winds'
+      // launches, read the masses)
+      e.exchange_call(Engine::enrichment_returns, 0);
+      return;
+    }
     Particles& p = e.p;
     double* pend_m = field_data(p, "EnrichmentPendingMass");
     std::vector<std::uint32_t> src;

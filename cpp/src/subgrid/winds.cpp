@@ -21,7 +21,8 @@
 //   * has its kick direction taken from its state at the end of the step (below);
 //   * is woken (Engine::wake: it ends its step now, its density and force are recomputed and it
 //     takes the shortest step its criteria allow; with the limiter on, its neighbours more than
-//     limiter_bins above it are woken too, Durier & Dalla Vecchia 2012, Huang et al. 2019 §2.5)
+//     limiter_bins above it are woken too, Durier & Dalla Vecchia 2012, Huang et al. 2019 §2.5;
+//     across MPI domains every rank calls it, with its own launches, since it exchanges ghosts)
 //     -- before it is decoupled, so that the limiter still sees it among the gas it leaves;
 //   * gets the velocity kick v_w along +-(v x a) (Springel & Hernquist 2003 §4.2 axial winds as
 //     Huang et al. 2019 §4.1 use them: v the peculiar velocity, a the total acceleration dw/dt
@@ -101,7 +102,8 @@ class WindRecoupling final : public SubgridModule {
       if (p.is_gas(i)) launch.push_back(i);
       else kick[i] = 0.0;  // became a star in this step
     }
-    if (launch.empty()) return;
+    // Across domains the wake is collective: every rank takes part, launching or not.
+    if (launch.empty() && !e.distributed()) return;
     // The kick directions from the state before the launch (the end of the step).
     const double a = e.prm.cosmology.enabled ? e.scale_factor() : 1.0;
     std::vector<std::array<double, 3>> dir(launch.size());
@@ -131,6 +133,7 @@ class WindRecoupling final : public SubgridModule {
     const std::vector<std::uint8_t> active = p.active;
     e.wake(launch);
     p.active = active;
+    kick = p.field("WindKick")->data.data();  // across domains wake() moved the arrays
     double* delay = p.field(decoupling_field)->data.data();
     double* flag = p.field("WindFlag")->data.data();
     double* t_launch = p.field("WindLaunchTime")->data.data();

@@ -2,11 +2,12 @@
 particles (Oppenheimer & Davé 2008 §2.3, as Huang et al. 2019 §4.1 use them) moved to each
 star's ``n_ngb`` nearest gas particles when those may live on other ranks.
 
-On one rank the C++ module ``enrichment`` (cpp/src/subgrid/enrichment.cpp) does the move after
-every step; in a run across domains (``Engine.distributed``) it leaves the pending returns in
-the star fields and :func:`return_to_gas` does the same move, collectively, after the step (the
-ghosts are gone by then: only each rank's own particles take part). The result is the serial
-one to round-off:
+On one rank the C++ module ``enrichment`` (cpp/src/subgrid/enrichment.cpp) does the move in
+its after_step; in a run across domains (``Engine.distributed``) it calls the exchange there
+(stage ``enrichment_returns``), and :func:`return_to_gas` does the same move, collectively, at
+the same point of the step (the ghosts are gone by then: only each rank's own particles take
+part; the modules after it, e.g. the winds' launches, see the masses the serial run has). The
+result is the serial one to round-off:
 
 1. each rank finds, for its stars with a pending return, the ``n_ngb + 1`` nearest of its own
    gas particles (``scipy.spatial.cKDTree``, periodic); the distance ``r_b`` of the last one is
@@ -84,7 +85,7 @@ def _candidates(tree, gas_pos, gas_ids, centres, radii, box):
 def return_to_gas(comm, engine, decomposition, box_size: float | None, n_ngb: int,
                   kernel: str) -> dict:
     """Move the pending returns of this rank's stars to their nearest gas over all ranks
-    (module docstring). Collective: every rank calls it after every step. Returns this rank's
+    (module docstring). Collective: every rank calls it in every step. Returns this rank's
     ``{"sources": stars that gave, "mass": code mass moved}``."""
     from pesph import _engine
 

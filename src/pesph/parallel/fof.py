@@ -53,6 +53,65 @@ def distributed_fof(comm, pos, ids, box_size: float | None, linking_length: floa
     m = np.ones(n_local) if mass is None else np.broadcast_to(np.asarray(mass, float), (n_local,))
     v = np.zeros((n_local, 3)) if vel is None else np.asarray(vel, dtype=np.float64).reshape(-1, 3)
 
+    mine, label, ref, comp, pi, n_own = _linked(comm, pos, ids, m, v, box_size, linking_length)
+
+    # 5. Group sums per label on rank label % size, then gathered everywhere.
+    lab_own = label[comp[:n_own]]
+    d = mine["pos"] - ref[comp[:n_own]]
+    if box_size is not None:
+        d = (d + 0.5 * box_size) % box_size - 0.5 * box_size
+    keys, inv = np.unique(lab_own, return_inverse=True)
+    part = {"label": keys, "count": np.bincount(inv, minlength=len(keys)).astype(np.int64),
+            "mass": np.bincount(inv, weights=mine["m"], minlength=len(keys)),
+            "ref": ref[comp[:n_own]][np.unique(inv, return_index=True)[1]]}
+    for k in range(3):
+        part[f"md{k}"] = np.bincount(inv, weights=mine["m"] * d[:, k], minlength=len(keys))
+        part[f"mv{k}"] = np.bincount(inv, weights=mine["m"] * mine["v"][:, k], minlength=len(keys))
+    got = alltoallv(comm, part, (keys % np.uint64(size)).astype(np.int64), purpose="fof")
+    k2, inv2 = np.unique(got["label"], return_inverse=True)
+    tot = {name: np.bincount(inv2, weights=got[name], minlength=len(k2))
+           for name in ("count", "mass", "md0", "md1", "md2", "mv0", "mv1", "mv2")}
+    ref2 = got["ref"][np.unique(inv2, return_index=True)[1]] if len(k2) else np.zeros((0, 3))
+    keep = tot["count"] >= min_members
+    groups = {"label": k2[keep], "count": tot["count"][keep].astype(np.int64),
+              "mass": tot["mass"][keep], "ref": ref2[keep],
+              "md": np.stack([tot[f"md{k}"][keep] for k in range(3)], 1).reshape(-1, 3),
+              "mv": np.stack([tot[f"mv{k}"][keep] for k in range(3)], 1).reshape(-1, 3)}
+    groups = _gather(comm, groups)
+    o = np.lexsort((groups["label"], -groups["mass"]))
+    groups = {k: val[o] for k, val in groups.items()}
+    com = groups["ref"] + groups["md"] / groups["mass"][:, None]
+    if box_size is not None:
+        com = np.mod(com, box_size)
+    velocity = groups["mv"] / groups["mass"][:, None] if vel is not None else None
+
+    # Each own particle's group index, returned to the rank it came from; members by ID.
+    by_label = np.argsort(groups["label"])
+    at = np.searchsorted(groups["label"], lab_own, sorter=by_label)
+    at = np.minimum(at, max(len(by_label) - 1, 0))
+    gid_own = np.full(n_own, -1, dtype=np.int64)
+    if len(by_label):
+        hit = groups["label"][by_label[at]] == lab_own
+        gid_own[hit] = by_label[at[hit]]
+    home = alltoallv(comm, {"gid": gid_own, "idx": mine["origin"][:, 1], "ids": mine["ids"]},
+                     mine["origin"][:, 0], purpose="fof")
+    group_id = np.full(n_local, -1, dtype=np.int64)
+    group_id[home["idx"]] = home["gid"]
+    members = _members(comm, home["ids"], home["gid"], len(groups["label"]))
+    cat = GroupCatalogue(groups["mass"], groups["count"], com.reshape(-1, 3),
+                         None if velocity is None else velocity.reshape(-1, 3), members, group_id,
+                         float(linking_length))
+    return cat, group_id
+
+
+def _linked(comm, pos, ids, m, v, box_size, linking_length):
+    """Steps 1-4 of :func:`distributed_fof`: the particles on count-balanced domains (``mine``,
+    with their origin rank and index), the boundary particles imported, local components and
+    their labels (the smallest member ID, with that member's position ``ref``) propagated over
+    the ranks. Returns (mine, label, ref, comp, pi, n_own)."""
+    rank = 0 if is_serial(comm) else comm.Get_rank()
+    size = 1 if is_serial(comm) else comm.Get_size()
+    n_local = len(pos)
     # 1. Domains (balanced by count) and the particles moved to them.
     if box_size is not None:
         pos = np.mod(pos, box_size)
@@ -111,53 +170,39 @@ def distributed_fof(comm, pos, ids, box_size: float | None, linking_length: floa
         if int(allreduce_array(comm, np.array([changed], dtype=np.int64))[0]) == 0:
             break
 
-    # 5. Group sums per label on rank label % size, then gathered everywhere.
-    lab_own = label[comp[:n_own]]
-    d = mine["pos"] - ref[comp[:n_own]]
-    if box_size is not None:
-        d = (d + 0.5 * box_size) % box_size - 0.5 * box_size
-    keys, inv = np.unique(lab_own, return_inverse=True)
-    part = {"label": keys, "count": np.bincount(inv, minlength=len(keys)).astype(np.int64),
-            "mass": np.bincount(inv, weights=mine["m"], minlength=len(keys)),
-            "ref": ref[comp[:n_own]][np.unique(inv, return_index=True)[1]]}
-    for k in range(3):
-        part[f"md{k}"] = np.bincount(inv, weights=mine["m"] * d[:, k], minlength=len(keys))
-        part[f"mv{k}"] = np.bincount(inv, weights=mine["m"] * mine["v"][:, k], minlength=len(keys))
-    got = alltoallv(comm, part, (keys % np.uint64(size)).astype(np.int64), purpose="fof")
-    k2, inv2 = np.unique(got["label"], return_inverse=True)
-    tot = {name: np.bincount(inv2, weights=got[name], minlength=len(k2))
-           for name in ("count", "mass", "md0", "md1", "md2", "mv0", "mv1", "mv2")}
-    ref2 = got["ref"][np.unique(inv2, return_index=True)[1]] if len(k2) else np.zeros((0, 3))
-    keep = tot["count"] >= min_members
-    groups = {"label": k2[keep], "count": tot["count"][keep].astype(np.int64),
-              "mass": tot["mass"][keep], "ref": ref2[keep],
-              "md": np.stack([tot[f"md{k}"][keep] for k in range(3)], 1).reshape(-1, 3),
-              "mv": np.stack([tot[f"mv{k}"][keep] for k in range(3)], 1).reshape(-1, 3)}
-    groups = _gather(comm, groups)
-    o = np.lexsort((groups["label"], -groups["mass"]))
-    groups = {k: val[o] for k, val in groups.items()}
-    com = groups["ref"] + groups["md"] / groups["mass"][:, None]
-    if box_size is not None:
-        com = np.mod(com, box_size)
-    velocity = groups["mv"] / groups["mass"][:, None] if vel is not None else None
+    return mine, label, ref, comp, pi, n_own
 
-    # Each own particle's group index, returned to the rank it came from; members by ID.
-    by_label = np.argsort(groups["label"])
-    at = np.searchsorted(groups["label"], lab_own, sorter=by_label)
-    at = np.minimum(at, max(len(by_label) - 1, 0))
-    gid_own = np.full(n_own, -1, dtype=np.int64)
-    if len(by_label):
-        hit = groups["label"][by_label[at]] == lab_own
-        gid_own[hit] = by_label[at[hit]]
-    home = alltoallv(comm, {"gid": gid_own, "idx": mine["origin"][:, 1], "ids": mine["ids"]},
+
+def group_masses(comm, pos, ids, mass, box_size: float | None, linking_length: float):
+    """Per particle of this rank (input order), the total mass of its friends-of-friends group
+    over all ranks, a lone particle its own mass: the ``group_mass`` of the serial
+    ``Engine.friends_of_friends`` (cpp/src/subgrid/fof.cpp), for the on-the-fly galaxy masses of
+    the winds (Huang et al. 2019 eq. 26) across domains. Only the sums travel: no catalogue.
+    Collective; ``ids`` unique over the ranks; linking length in the units of ``pos``."""
+    rank = 0 if is_serial(comm) else comm.Get_rank()
+    size = 1 if is_serial(comm) else comm.Get_size()
+    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
+    n_local = len(pos)
+    m = np.asarray(mass, dtype=np.float64)
+    mine, label, _, comp, _, n_own = _linked(comm, pos, np.asarray(ids, dtype=np.uint64), m,
+                                             np.zeros((n_local, 3)), box_size, linking_length)
+    keys, inv = np.unique(label[comp[:n_own]], return_inverse=True)
+    part = np.bincount(inv, weights=mine["m"], minlength=len(keys))
+    # each label's partial sums to rank label % size, the totals back to the senders
+    got = alltoallv(comm, {"label": keys, "mass": part,
+                           "from": np.full(len(keys), rank, dtype=np.int64)},
+                    (keys % np.uint64(size)).astype(np.int64), purpose="fof")
+    k2, inv2 = np.unique(got["label"], return_inverse=True)
+    total = np.bincount(inv2, weights=got["mass"], minlength=len(k2))
+    back = alltoallv(comm, {"label": got["label"], "mass": total[inv2]}, got["from"],
+                     purpose="fof")
+    o = np.argsort(back["label"])
+    of_key = back["mass"][o][np.searchsorted(back["label"][o], keys)] if len(keys) else part
+    home = alltoallv(comm, {"gm": of_key[inv], "idx": mine["origin"][:, 1]},
                      mine["origin"][:, 0], purpose="fof")
-    group_id = np.full(n_local, -1, dtype=np.int64)
-    group_id[home["idx"]] = home["gid"]
-    members = _members(comm, home["ids"], home["gid"], len(groups["label"]))
-    cat = GroupCatalogue(groups["mass"], groups["count"], com.reshape(-1, 3),
-                         None if velocity is None else velocity.reshape(-1, 3), members, group_id,
-                         float(linking_length))
-    return cat, group_id
+    out = np.empty(n_local)
+    out[home["idx"]] = home["gm"]
+    return out
 
 
 def _lower_labels(label, ref, comp, own_order, own_ids, back) -> int:

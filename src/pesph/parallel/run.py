@@ -220,18 +220,19 @@ class DistributedSimulation(Simulation):
                 return ("cooling outside comoving runs (or in the Python reference mode) keeps "
                         "mid-step bookkeeping by particle row")
             return None
-        if module.name in ("enrichment", "star_formation"):
+        if module.name in ("enrichment", "star_formation", "winds"):
             # star formation: per particle on each rank's active gas; the draws hash (seed, ID,
             # step), so they do not depend on the domains; spawned IDs come from per-rank
             # streams (_spawn_ids_across_ranks). Enrichment: self-enrichment per particle, the
-            # star returns over all ranks after the step (_enrichment_returns)
+            # star returns over all ranks in its after_step (DomainStep.enrichment). Winds: the
+            # launch draws hash (seed, ID, step), the galaxy masses are a FoF over all ranks
+            # (pesph.parallel.fof.group_masses), the wake of the launched particles is
+            # collective (Engine.wake across domains)
             return None
         if module.name == "tracking":
             if module.accretion:
                 return "accretion tracking finds FoF galaxies (set Tracking.accretion: false)"
             return None
-        if module.name == "winds":
-            return "winds find FoF galaxies inside the step"
         return f"{module.name} keeps per-rank state that does not migrate or reduce yet"
 
     def _build_modules(self, setup, states) -> None:
@@ -252,17 +253,19 @@ class DistributedSimulation(Simulation):
             if m.name == "long_range_gravity" and self.size > 1:
                 m.mesh_sum = self._mesh_sum
             if m.name == "enrichment":
-                m.across_domains = self._enrichment_returns(int(m.section.n_ngb))
+                # the star-to-gas returns over all ranks, at the exchange stage the C++ module
+                # calls in its after_step (on the current domains: they change with repartitions)
+                self.step_exchange.enrichment = (int(m.section.n_ngb), self.config.Kernel.name)
+            if m.name == "winds":
+                m.across_domains = self._galaxy_masses(float(m.linking_length))
         self._spawn_ids_across_ranks(engine, keep_id_streams)
 
-    def _enrichment_returns(self, n_ngb: int):
-        """The star-to-gas returns of the enrichment module over all ranks, on the current
-        domains (they change with repartitioning)."""
-        from pesph.parallel.enrichment import return_to_gas
+    def _galaxy_masses(self, link: float):
+        """The winds' on-the-fly FoF group masses over all ranks (comoving linking length)."""
+        from pesph.parallel.fof import group_masses
 
-        kernel = self.config.Kernel.name
-        return lambda eng: return_to_gas(self.comm, eng, self.step_exchange.dec,
-                                         self._cubic_box(), n_ngb, kernel)
+        return lambda pos, ids, mass: group_masses(self.comm, pos, ids, mass, self._cubic_box(),
+                                                   link)
 
     def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
         """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over

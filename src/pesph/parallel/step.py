@@ -46,11 +46,13 @@ from pesph.parallel.ghosts import _keys, export_targets
 
 SYNC_TICK, IMPORT_GHOSTS, CHECK_GHOSTS, UPDATE_GHOSTS = 0, 1, 2, 3
 LIMITER_BEGIN, LIMITER_SUM, LIMITER_LIMITS, LIMITER_ROUND = 4, 5, 6, 7
+WAKE_SUM, WAKE_NEAR, ENRICHMENT_RETURNS = 8, 9, 10
 _NO_LIMIT = 127
 STAGE_NAMES = {SYNC_TICK: "sync_tick", IMPORT_GHOSTS: "import_ghosts", CHECK_GHOSTS: "check_ghosts",
                UPDATE_GHOSTS: "update_ghosts", LIMITER_BEGIN: "limiter_begin",
                LIMITER_SUM: "limiter_sum", LIMITER_LIMITS: "limiter_limits",
-               LIMITER_ROUND: "limiter_round"}
+               LIMITER_ROUND: "limiter_round", WAKE_SUM: "wake_sum", WAKE_NEAR: "wake_near",
+               ENRICHMENT_RETURNS: "enrichment_returns"}
 #: the arrays of a ghost that is not gas: what the tree walk reads (the softening follows the type)
 LIGHT_GHOST_ARRAYS = ("ids", "pos", "mass", "type")
 
@@ -85,6 +87,10 @@ class DomainStep:
         self.seconds = 0.0
         #: the same by stage name (import_ghosts, update_ghosts, ...): where the exchange time goes
         self.stage_seconds: dict[str, float] = {}
+        #: (n_ngb, kernel name) of the enrichment module's stage: its star-to-gas returns over all
+        #: ranks (pesph.parallel.enrichment.return_to_gas; set by pesph.parallel.run). No
+        #: callable held here: the engine holds this object, which must not hold the engine.
+        self.enrichment = None
 
     # -- collective helpers
     def _min(self, value: int) -> int:
@@ -104,15 +110,25 @@ class DomainStep:
             if stage == SYNC_TICK:
                 return self._min(value)
             if stage == IMPORT_GHOSTS:
-                return self._import()
+                return self._import(wake=value == 1)
             if stage == CHECK_GHOSTS:
                 return self._check()
             if stage == UPDATE_GHOSTS:
                 return self._update()
             if stage == LIMITER_BEGIN:
                 return self._refresh_ghosts(None, ("bin", "ti_begin", "max_ngb_bin", "active"))
-            if stage == LIMITER_SUM:
+            if stage in (LIMITER_SUM, WAKE_SUM):
                 return self._sum(value)
+            if stage == WAKE_NEAR:
+                return self._wake_near()
+            if stage == ENRICHMENT_RETURNS:
+                if self.enrichment is None:
+                    raise RuntimeError("the enrichment module asked for its returns across "
+                                       "domains, but none are set up (DomainStep.enrichment)")
+                from pesph.parallel.enrichment import return_to_gas
+
+                return_to_gas(self.comm, engine, self.dec, self.box, *self.enrichment)
+                return 0
             if stage == LIMITER_LIMITS:
                 return self._limits()
             if stage == LIMITER_ROUND:
@@ -146,11 +162,13 @@ class DomainStep:
                                f"(lower corner {self.dec.lower.tolist()}, side {self.dec.size:g})")
         return pos
 
-    def _import(self) -> int:
+    def _import(self, wake: bool = False) -> int:
+        """``wake``: the halo of Engine.wake's active set after a step (nothing moved since the
+        step's import: no migration; feedback leaves gravity unchanged: no gravity ghosts)."""
         e = self.engine
         leaf = self.dec.leaf_of(_keys(self.dec, self._positions()))
         dest = self.dec.domain[leaf]
-        migrated = self._sum(np.count_nonzero(dest != self.rank)) > 0
+        migrated = not wake and self._sum(np.count_nonzero(dest != self.rank)) > 0
         if migrated:
             self.n_migrated += migrate(self.comm, e, dest)["sent"]
         gas = np.asarray(e.type) == 0
@@ -160,6 +178,8 @@ class DomainStep:
         local = self.margin * float(h[act].max()) if act.any() else 0.0
         g_par = e.params.gravity
         r_cut = g_par.r_cut_factor * g_par.r_split if g_par.enabled and g_par.long_range else 0.0
+        if wake:
+            r_cut = 0.0
         if migrated:  # the rows changed
             leaf = self.dec.leaf_of(_keys(self.dec, self._positions()))
         self.reach = np.asarray(self.comm.allgather(local), dtype=np.float64)
@@ -258,6 +278,20 @@ class DomainStep:
             src = np.asarray(e.limiter_source)
             src[np.asarray(e.ghost) != 0] = 0
             src[where] = 1
+        return 0
+
+    def _wake_near(self) -> int:
+        """Ghosts marked 2 by Engine.wake (PESPH: gas whose pressure sum holds a woken particle)
+        are marked active at their owners."""
+        e = self.engine
+        act = np.asarray(e.active_flags)
+        ghost = np.flatnonzero((np.asarray(e.ghost) != 0) & (act == 2))
+        ids = np.asarray(e.ids)[ghost]
+        owner = self.ghost_owner[np.searchsorted(self.ghost_ids, ids)] if len(ids) else \
+            np.zeros(0, dtype=np.int64)
+        got = alltoallv(self.comm, {"ids": ids}, owner, purpose="wake")
+        at = self._rows_by_id(got["ids"], ghosts=False)
+        act[at[at >= 0]] = 1
         return 0
 
     def _update(self) -> int:

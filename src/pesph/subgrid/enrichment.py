@@ -234,15 +234,6 @@ class EnrichmentModule(SubgridModule):
     def _abundances(self, engine, idx) -> np.ndarray:
         return np.stack([np.asarray(engine.field(n))[idx] for n in ABUNDANCE_FIELDS], axis=1)
 
-    #: in a run across domains, a callable(engine) that moves the stars' pending returns to their
-    #: nearest gas over all ranks after the step (pesph.parallel.enrichment.return_to_gas; the
-    #: C++ module leaves them pending when the engine is distributed)
-    across_domains = None
-
-    def after_step(self, engine) -> None:
-        if self.across_domains is not None and engine.distributed:
-            self.across_domains(engine)
-
     def after_forces(self, engine) -> None:
         active = np.asarray(engine.active) > 0
         types = np.asarray(engine.type)
