@@ -210,9 +210,11 @@ class DistributedSimulation(Simulation):
         comoving runs (the engine's C++ module, per particle on each rank's active gas; the
         radiated energy summed in the statistics), Springel & Hernquist (2003) star formation
         (per particle; stochastic draws keyed by particle ID, spawned IDs from per-rank streams)
-        the maximum-temperature tracking (per particle) and enrichment (the star-to-gas returns
-        moved over all ranks after the step, pesph.parallel.enrichment). Still on one rank: the
-        winds and accretion tracking (FoF galaxies inside the step)."""
+        the maximum-temperature tracking (per particle), enrichment (the star-to-gas returns
+        moved over all ranks where the serial module moves them, pesph.parallel.enrichment) and
+        the winds (galaxy masses from a FoF over all ranks, the launched particles woken
+        collectively). Still on one rank: the accretion tracking (its C++ galaxy find inside
+        the step)."""
         if module.name == "long_range_gravity":
             return None
         if module.name == "cooling":
@@ -248,7 +250,8 @@ class DistributedSimulation(Simulation):
     def _modules_across_domains(self, engine, keep_id_streams: bool = False) -> None:
         """Once the engine holds only this rank's domain (not before: the initial state is
         computed on every particle, on every rank, as the serial run does), the PM sums its
-        density mesh over the ranks, and spawned particles take IDs from per-rank streams."""
+        density mesh over the ranks, the enrichment returns and the winds' galaxy masses go
+        over all ranks, and spawned particles take IDs from per-rank streams."""
         for m in self.modules:
             if m.name == "long_range_gravity" and self.size > 1:
                 m.mesh_sum = self._mesh_sum
