@@ -87,11 +87,12 @@ def star_forming_box(d: Path, name: str, **sections) -> Path:
     assert main(["ic", "cosmo", "--box", "2", "--n", "8", "--gas", "--z-start", "49",
                  "--power-model", "eh98", "--sigma-8", "3", "--seed", "3",
                  "--output", str(d / "ics.hdf5")]) in (0, None)
-    return box_params(d, name, EXACT, TimeIntegration={"time_end": 0.07},
-                      Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
-                      Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
-                      StarFormation={"enabled": True}, Enrichment={"enabled": True},
-                      Tracking={"accretion": False}, **sections)
+    base = dict(TimeIntegration={"time_end": 0.07},
+                Gravity={"softening_gas": 10.0, "softening_dm": 10.0},
+                Snapshots={"redshifts": [19.0, 13.5]}, Cooling={"enabled": True},
+                StarFormation={"enabled": True}, Enrichment={"enabled": True},
+                Tracking={"accretion": False})
+    return box_params(d, name, EXACT, **{**base, **sections})
 
 
 @pytest.fixture(scope="module")
@@ -284,16 +285,20 @@ def test_star_formation_and_enrichment_across_domains_and_on_another_rank_count(
         np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=1e-9 * np.abs(a[k]).max())
 
 
-def test_ezw_winds_across_domains_agree_with_serial(tmp_path):
-    """ezw winds (Huang et al. 2019 eqs. 24-26) with star formation and enrichment on 2 ranks:
-    the on-the-fly FoF galaxy masses over all ranks (pesph.parallel.fof.group_masses), the
-    launches (hash draws of ID and step) and the collective wake of the launched particles.
+def test_ezw_winds_and_accretion_tracking_across_domains_agree_with_serial(tmp_path):
+    """ezw winds (Huang et al. 2019 eqs. 24-26) with star formation, enrichment and the accretion
+    tracking (H19 §5.3; in this small box galaxies from 8 gas masses up, FoF linking length 0.2
+    of the mean dark-matter separation) on 2 ranks: the
+    on-the-fly FoF galaxy masses over all ranks (pesph.parallel.fof.group_masses), the
+    launches (hash draws of ID and step), the collective wake of the launched particles, and
+    the same galaxy membership and accretion events as the serial run.
     The same particles are launched at the same times with the same galaxy masses and launched
     mass, and the gas agrees with the serial run to round-off (1e-9 of each field's largest
     value). The star returns must reach the gas at the serial point of the step, before the
     launches read the masses (a return applied after a kick mixes the kick into the star's
     ejecta: 1e-8 of the largest velocity)."""
-    p = star_forming_box(tmp_path, "winds.yml", Winds={"model": "ezw"})
+    p = star_forming_box(tmp_path, "winds.yml", Winds={"model": "ezw", "linking_b": 0.2},
+                         Tracking={"accretion": True, "min_galaxy_gas_masses": 8.0})
     run_ok(None, "run", p, "-o", tmp_path / "serial")
     run_ok(2, "run", p, "-o", tmp_path / "r2")
     ref = read_snapshot(tmp_path / "serial", 2)
@@ -312,6 +317,11 @@ def test_ezw_winds_across_domains_agree_with_serial(tmp_path):
     a = np.genfromtxt(tmp_path / "serial" / "statistics.csv", delimiter=",", names=True)
     b = np.genfromtxt(tmp_path / "r2" / "statistics.csv", delimiter=",", names=True)
     np.testing.assert_array_equal(b["wind_launches"], a["wind_launches"])
+    for k in ("InGalaxy", "AccretionCount"):
+        np.testing.assert_array_equal(got[("PartType0", k)], ref[("PartType0", k)], err_msg=k)
+    assert ref[("PartType0", "InGalaxy")].sum() > 0 and ref[("PartType0", "AccretionCount")].sum() > 0
+    x, y = ref[("PartType0", "AccretionTime")], got[("PartType0", "AccretionTime")]
+    assert np.abs(y - x).max() <= 1e-12 * np.abs(x).max()
     np.testing.assert_allclose(b["wind_mass_launched"], a["wind_mass_launched"], rtol=1e-9)
 
 
@@ -330,9 +340,8 @@ def test_star_returns_reach_gas_on_other_ranks(ranks):
 
 
 def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
-    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, StarFormation={"enabled": True},
-                    Winds={"model": "ezw"})
+    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, Cosmology={"enabled": False})
     line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
-    assert "the subgrid modules (tracking) do not run across domains yet" in line
-    assert "set Tracking.accretion: false" in line
+    assert "the subgrid modules (cooling) do not run across domains yet" in line
+    assert "outside comoving runs" in line
     assert not (tmp_path / "c" / "statistics.csv").exists()

@@ -196,10 +196,12 @@ class Engine {
   /// sum of value over all ranks), import_ghosts with value 1 (the SPH halo of the woken gas only:
   /// no migration, no gravity ghosts), wake_near (PESPH: ghosts marked active = 2, gas whose
   /// pressure sum holds a woken particle, are marked active at their owners); enrichment_returns
-  /// (the enrichment module's after_step: the pending star returns moved over all ranks).
+  /// (the enrichment module's after_step: the pending star returns moved over all ranks);
+  /// galaxy_baryons (the tracking module's galaxy find: each own particle's field
+  /// GalaxyBaryonMass set to the gas + star mass of its FoF group over all ranks).
   enum ExchangeStage : int { sync_tick = 0, import_ghosts = 1, check_ghosts = 2, update_ghosts = 3,
                              limiter_begin = 4, limiter_sum = 5, limiter_limits = 6, limiter_round = 7,
-                             wake_sum = 8, wake_near = 9, enrichment_returns = 10 };
+                             wake_sum = 8, wake_near = 9, enrichment_returns = 10, galaxy_baryons = 11 };
   /// Call the exchange at `stage` (0 without one): the C++ modules' collective points, e.g.
   /// enrichment_returns (the star-to-gas returns over all ranks, pesph.parallel.enrichment).
   long long exchange_call(int stage, long long value) { return exchange_ ? exchange_(stage, value) : 0; }

@@ -94,6 +94,9 @@ class Tracking final : public SubgridModule {
     e.p.declare_field("AccretionCount", name(), 1, true, gas_and_stars, 0.0);
     e.p.declare_field("AccretionMaximumTemperature", name(), 1, true, gas_and_stars, 0.0);
     e.p.declare_field("InGalaxy", name(), 1, true, gas_and_stars, 0.0);
+    // across MPI domains: the gas + star mass of each particle's group over all ranks, written
+    // by the exchange stage galaxy_baryons (pesph.parallel.fof.group_masses); scratch, no output
+    e.p.declare_field("GalaxyBaryonMass", name(), 1, false, 0x3F, 0.0);
   }
   void after_forces(Engine& e) override {
     const Particles& p = e.p;
@@ -141,6 +144,7 @@ class Tracking final : public SubgridModule {
       d["last_members"] = last_members_;
       d["last_accreted"] = last_accreted_;
       d["fof_seconds"] = fof_seconds_;
+      d["link"] = link_;  // the galaxy find's linking length (the driver across domains reads it)
       d["membership_seconds"] = membership_seconds_;
     }
     return d;
@@ -152,14 +156,23 @@ class Tracking final : public SubgridModule {
   void find_accretion(Engine& e) {
     using clock = std::chrono::steady_clock;
     const auto t0 = clock::now();
-    const FofResult& groups = e.shared_fof(link_);
-    const auto t1 = clock::now();
     const Particles& p = e.p;
     const std::size_t n = p.n;
-    // gas + stellar mass per group root, summed in particle order (deterministic)
+    // gas + stellar mass of each gas particle's group: per group root, summed in particle order
+    // (deterministic); across MPI domains over all ranks, per particle, by the exchange
     std::vector<double> baryons(n, 0.0);
-    for (std::size_t i = 0; i < n; ++i)
-      if (p.type[i] == 0 || p.type[i] == 4) baryons[groups.root[i]] += p.mass[i];
+    const double* group_baryons = nullptr;
+    const FofResult* groups = nullptr;
+    if (e.distributed()) {
+      e.exchange_call(Engine::galaxy_baryons, 0);
+      group_baryons = p.field("GalaxyBaryonMass")->data.data();
+    } else {
+      groups = &e.shared_fof(link_);
+      for (std::size_t i = 0; i < n; ++i)
+        if (p.type[i] == 0 || p.type[i] == 4) baryons[groups->root[i]] += p.mass[i];
+    }
+    const auto t1 = clock::now();
+    const bool ghosts = p.has_ghosts;
     double* since = p.field("MaximumTemperatureSinceAccretion")->data.data();
     double* acc_time = p.field("AccretionTime")->data.data();
     double* acc_count = p.field("AccretionCount")->data.data();
@@ -176,8 +189,8 @@ class Tracking final : public SubgridModule {
     double mass = 0.0;
 #pragma omp parallel for schedule(static) reduction(+ : members, accreted, mass)
     for (long long i = 0; i < (long long)n; ++i) {
-      if (!p.is_gas(i)) continue;
-      bool member = baryons[groups.root[i]] > min_mass_;
+      if (!p.is_gas(i) || (ghosts && p.ghost[i])) continue;  // ghosts: their owners decide
+      bool member = (group_baryons ? group_baryons[i] : baryons[groups->root[i]]) > min_mass_;
       if (member && !(flag && flag[i] != 0.0)) {
         const double rho_phys = p.rho[i] * inv_a3;
         const double T = factor_ * p.entropy_pred[i] * std::pow(rho_phys, gm1);

@@ -213,8 +213,8 @@ class DistributedSimulation(Simulation):
         the maximum-temperature tracking (per particle), enrichment (the star-to-gas returns
         moved over all ranks where the serial module moves them, pesph.parallel.enrichment) and
         the winds (galaxy masses from a FoF over all ranks, the launched particles woken
-        collectively). Still on one rank: the accretion tracking (its C++ galaxy find inside
-        the step)."""
+        collectively) and the accretion tracking (its galaxy find over all ranks). The others
+        (cooling outside comoving runs) keep per-rank bookkeeping."""
         if module.name == "long_range_gravity":
             return None
         if module.name == "cooling":
@@ -232,8 +232,7 @@ class DistributedSimulation(Simulation):
             # collective (Engine.wake across domains)
             return None
         if module.name == "tracking":
-            if module.accretion:
-                return "accretion tracking finds FoF galaxies (set Tracking.accretion: false)"
+            # per particle; the accretion's galaxy find over all ranks (DomainStep.galaxy_link)
             return None
         return f"{module.name} keeps per-rank state that does not migrate or reduce yet"
 
@@ -261,6 +260,10 @@ class DistributedSimulation(Simulation):
                 self.step_exchange.enrichment = (int(m.section.n_ngb), self.config.Kernel.name)
             if m.name == "winds":
                 m.across_domains = self._galaxy_masses(float(m.linking_length))
+            if m.name == "tracking" and m.accretion:
+                # the C++ module's own linking length (a restarted run keeps the file's)
+                diag = engine.module_diagnostics()["tracking"]
+                self.step_exchange.galaxy_link = float(diag["link"])
         self._spawn_ids_across_ranks(engine, keep_id_streams)
 
     def _galaxy_masses(self, link: float):

@@ -46,13 +46,13 @@ from pesph.parallel.ghosts import _keys, export_targets
 
 SYNC_TICK, IMPORT_GHOSTS, CHECK_GHOSTS, UPDATE_GHOSTS = 0, 1, 2, 3
 LIMITER_BEGIN, LIMITER_SUM, LIMITER_LIMITS, LIMITER_ROUND = 4, 5, 6, 7
-WAKE_SUM, WAKE_NEAR, ENRICHMENT_RETURNS = 8, 9, 10
+WAKE_SUM, WAKE_NEAR, ENRICHMENT_RETURNS, GALAXY_BARYONS = 8, 9, 10, 11
 _NO_LIMIT = 127
 STAGE_NAMES = {SYNC_TICK: "sync_tick", IMPORT_GHOSTS: "import_ghosts", CHECK_GHOSTS: "check_ghosts",
                UPDATE_GHOSTS: "update_ghosts", LIMITER_BEGIN: "limiter_begin",
                LIMITER_SUM: "limiter_sum", LIMITER_LIMITS: "limiter_limits",
                LIMITER_ROUND: "limiter_round", WAKE_SUM: "wake_sum", WAKE_NEAR: "wake_near",
-               ENRICHMENT_RETURNS: "enrichment_returns"}
+               ENRICHMENT_RETURNS: "enrichment_returns", GALAXY_BARYONS: "galaxy_baryons"}
 #: the arrays of a ghost that is not gas: what the tree walk reads (the softening follows the type)
 LIGHT_GHOST_ARRAYS = ("ids", "pos", "mass", "type")
 
@@ -91,6 +91,9 @@ class DomainStep:
         #: ranks (pesph.parallel.enrichment.return_to_gas; set by pesph.parallel.run). No
         #: callable held here: the engine holds this object, which must not hold the engine.
         self.enrichment = None
+        #: comoving FoF linking length of the tracking module's galaxy find (its stage
+        #: galaxy_baryons; set by pesph.parallel.run)
+        self.galaxy_link = None
 
     # -- collective helpers
     def _min(self, value: int) -> int:
@@ -129,6 +132,8 @@ class DomainStep:
 
                 return_to_gas(self.comm, engine, self.dec, self.box, *self.enrichment)
                 return 0
+            if stage == GALAXY_BARYONS:
+                return self._galaxy_baryons()
             if stage == LIMITER_LIMITS:
                 return self._limits()
             if stage == LIMITER_ROUND:
@@ -278,6 +283,23 @@ class DomainStep:
             src = np.asarray(e.limiter_source)
             src[np.asarray(e.ghost) != 0] = 0
             src[where] = 1
+        return 0
+
+    def _galaxy_baryons(self) -> int:
+        """The accretion tracking's galaxy find: each own particle's GalaxyBaryonMass = the gas +
+        star mass of its friends-of-friends group (every type linked) over all ranks."""
+        from pesph.parallel.fof import group_masses
+
+        if self.galaxy_link is None:
+            raise RuntimeError("the tracking module asked for galaxy masses across domains, but "
+                               "no linking length is set (DomainStep.galaxy_link)")
+        e = self.engine
+        own = np.flatnonzero(np.asarray(e.ghost) == 0)
+        typ = np.asarray(e.type)[own]
+        m = np.where((typ == 0) | (typ == 4), np.asarray(e.mass)[own], 0.0)
+        e.field("GalaxyBaryonMass")[own] = group_masses(
+            self.comm, np.asarray(e.pos)[own], np.asarray(e.ids)[own], m, self.box,
+            self.galaxy_link)
         return 0
 
     def _wake_near(self) -> int:
