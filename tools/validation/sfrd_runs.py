@@ -76,8 +76,11 @@ def main(argv=None) -> int:
         ax1.plot(1 + np.array(d["z"]), d["sfrd"], "o-", ms=3, color=f"C{k}", label=label)
         ax2.plot(1 + np.array(d["stats_z"]), d["stellar_mass_density"], "-", color=f"C{k}",
                  label=label)
+    from matplotlib.ticker import NullFormatter
+
     for ax in (ax1, ax2):
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # no crowded labels between decades
         ax.set_yscale("log")
         ax.set_xlabel("1 + z")
         ax.legend(fontsize=8)
