@@ -302,4 +302,9 @@ class Engine {
   double fof_shared_link_ = 0.0;
 };
 
+/// near[k] = 1 for every particle k within max(H_i, H_k) of a gas particle i with source[i] != 0
+/// (integration/timestep.cpp; the PESPH pressure sums a feedback wake-up changes: Engine::wake).
+void pairs_of_sources(const Engine& e, const std::vector<std::uint8_t>& source,
+                      std::vector<std::uint8_t>& near);
+
 }  // namespace pesph

@@ -287,9 +287,8 @@ void Engine::wake(const std::vector<std::uint32_t>& idx) {
     // pressure sum Y_k = sum m A^(1/gamma) W holds a woken particle's new entropy (the pairs
     // within max(H_i, H_k)); then the force of the woken particles alone.
     if (prm.hydro.formulation_e == Formulation::pressure_entropy) {
-      std::vector<std::uint8_t> near(p.n, 0);
-      for_each_pair(*this, [&](std::uint32_t i) { return p.active[i] != 0; },
-                    [&](int, std::uint32_t, std::uint32_t k, double) { near[k] = 1; });  // a flag: races are benign
+      std::vector<std::uint8_t> near;
+      pairs_of_sources(*this, p.active, near);
       for (std::size_t k = 0; k < p.n; ++k)
         if (near[k] && p.is_gas(k)) p.active[k] = 1;
     }

@@ -13,10 +13,6 @@
 
 namespace pesph {
 
-// for_each_pair of integration/timestep.cpp (the pairs within max(H_i, H_j) of source gas)
-void pairs_of_sources(const Engine& e, const std::vector<std::uint8_t>& source,
-                      std::vector<std::uint8_t>& near);
-
 void Engine::set_exchange(ExchangeFn fn) {
   // TreePM crosses domains: the tree force vanishes beyond r_cut, so the ghosts within r_cut of a
   // domain (pesph.parallel.step imports them, every type) complete its tree walk, and the PM mesh
@@ -116,9 +112,8 @@ void Engine::wake_across_domains(const std::vector<std::uint32_t>& idx) {
       exchange(import_ghosts, 1);
       rebuild_tree(true);
       tree.update_h_max(p);
-      std::vector<std::uint8_t> source(p.n, 0), near;
-      for (std::size_t i = 0; i < p.n; ++i) source[i] = p.active[i];
-      pairs_of_sources(*this, source, near);
+      std::vector<std::uint8_t> near;
+      pairs_of_sources(*this, p.active, near);
       for (std::size_t k = 0; k < p.n; ++k)
         if (near[k] && p.is_gas(k) && !p.active[k]) p.active[k] = p.ghost[k] ? 2 : 1;
       exchange(wake_near, 0);  // ghosts marked 2 -> their owners' rows active; ghost marks cleared
