@@ -256,3 +256,44 @@ def test_open_boundaries_with_repartitioning_agree_with_serial(tmp_path):
     ref, got = snapshot(tmp_path / "serial", 2), snapshot(tmp_path / "r2", 2)
     for k in ("Coordinates", "Velocities", "Entropies", "Density", "Accelerations"):
         assert np.abs(got[k] - ref[k]).max() <= 1e-9 * np.abs(ref[k]).max(), k
+
+
+def test_cooling_outside_comoving_runs_across_domains_agrees_with_serial(tmp_path):
+    """A cooling blast (non-comoving: HM12 background at z = 0, primordial cooling; n_H ~ 0.03
+    cm^-3, 8 particles at ~1e7 K in gas at ~1e4 K, so the blast radiates a good part of its energy
+    within the run) in a bulk flow across the domain boundaries, on 2 ranks repartitioned every 3
+    steps and on 3 ranks: the gas as the serial run's to 1e-9 of each field's largest value, and the
+    energy bookkeeping (radiated energy, summed over the ranks, and the relative energy error) as
+    the serial run's, row by row. The cooling module's mid-step state lives in module fields (they
+    migrate with the particles) and the step's pending rates are kept by particle ID, since the
+    ghosts leave the rows of a domain between the step hook and its end."""
+    g = (np.arange(N_SIDE) + 0.5) / N_SIDE
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pos = np.mod(pos + np.random.default_rng(5).normal(0.0, 0.05 / N_SIDE, pos.shape), 1.0)
+    n = len(pos)
+    u = np.full(n, 210.0)  # (km/s)^2: ~1e4 K
+    u[np.argsort(np.sum((pos - 0.5) ** 2, axis=1), kind="stable")[:8]] = 2.1e5  # ~1e7 K
+    vel = np.zeros_like(pos) + np.array([40.0, 12.0, 0.0])  # km/s: ~0.5 kpc in the run
+    write_ic(tmp_path / "ic.hdf5", pos, vel, np.full(n, 1e-4 / n), u, box_size=1.0,
+             overwrite=True)
+    p = params_file(tmp_path, "ic.hdf5", TimeIntegration={"time_end": 0.012, "courant": 0.2},
+                    Snapshots={"delta_time": 0.006}, Statistics={"every_n_steps": 1},
+                    Cooling={"enabled": True, "redshift": 0.0},
+                    Parallel={"imbalance_threshold": 1.0, "check_every_n_steps": 3})
+    run_ok(None, "run", p, "-o", tmp_path / "serial")
+    r = statistics(tmp_path / "serial")
+    assert r["radiated"][-1] > 0.1 * r["thermal"][0]  # the blast cooled
+    ref = snapshot(tmp_path / "serial", 2)
+    for ranks in (2, 3):
+        proc = run_ok(ranks, "run", p, "-o", tmp_path / f"r{ranks}")
+        assert ranks == 3 or "repartitioned" in proc.stderr
+        got = snapshot(tmp_path / f"r{ranks}", 2)
+        np.testing.assert_array_equal(got["ParticleIDs"], ref["ParticleIDs"])
+        np.testing.assert_array_equal(got["TimeBin"], ref["TimeBin"])
+        for k in ("Coordinates", "Velocities", "Entropies", "Density", "InternalEnergy"):
+            assert np.abs(got[k] - ref[k]).max() <= 1e-9 * np.abs(ref[k]).max(), k
+        s = statistics(tmp_path / f"r{ranks}")
+        np.testing.assert_array_equal(s["step"], r["step"])
+        np.testing.assert_allclose(s["radiated"], r["radiated"], rtol=1e-9,
+                                   atol=1e-12 * np.abs(r["radiated"]).max())
+        np.testing.assert_allclose(s["rel_energy_error"], r["rel_energy_error"], atol=1e-9)

@@ -1,7 +1,7 @@
 """TreePM gravity, comoving cooling, star formation, enrichment and winds across domains (docs/mpi.md, "Gravity"): `mpiexec -n N
 pesph run` of a 2 x 8^3 comoving box (gas and dark matter, z = 49 to 19, adiabatic or cooling)
-against the serial run, a restart set continued on other rank counts, and the configurations that
-still run only on one rank.
+against the serial run, and a restart set continued on other rank counts (cooling outside
+comoving runs across domains: tests/test_parallel_driver.py).
 
 With every tree node opened (Gravity.err_tol_force_acc = 1e-12, opening_angle = 0.01) the short-
 range force is the pair sum within r_cut, whatever the tree: the runs then agree with the serial
@@ -338,10 +338,3 @@ def test_star_returns_reach_gas_on_other_ranks(ranks):
     line = proc.stdout.strip().splitlines()[-1]
     assert "agree with serial" in line and int(line.split()[-1]) > 0, line
 
-
-def test_what_does_not_cross_domains_yet_is_refused_with_one_line(box, tmp_path):
-    sf = box_params(box, "sf.yml", Cooling={"enabled": True}, Cosmology={"enabled": False})
-    line = one_error_line(pesph(2, "run", sf, "-o", tmp_path / "c"))
-    assert "the subgrid modules (cooling) do not run across domains yet" in line
-    assert "outside comoving runs" in line
-    assert not (tmp_path / "c" / "statistics.csv").exists()

@@ -392,7 +392,11 @@ class CoolingHook(SubgridModule):
                 engine.limit_timestep(active[finite].astype(np.uint32),
                                       dt_cool_s[finite] / s_per_code)
         self.last_radiated = float(np.sum(mass * (u_k - u1)))
-        self._pending = (active, C_new, mass * e_per_A, dt, engine.generation)
+        # Kept by particle ID, not row: between this hook and after_step a run across domains
+        # removes its ghosts and so moves the rows (pesph.parallel.step).
+        ids = np.asarray(engine.ids, dtype=np.uint64)[active]
+        order = np.argsort(ids, kind="stable")
+        self._pending = (ids[order], C_new[order], (mass * e_per_A)[order], dt[order])
 
     def after_step(self, engine) -> None:
         """Record the mid-step entropies of the particles whose step just ended.
@@ -406,18 +410,16 @@ class CoolingHook(SubgridModule):
         if pending is None:
             self._last = None
             return
-        act, C_new, m_e, dt_old, generation = pending
-        if engine.generation != generation:
-            if len(act) and act.max() >= engine.n:
-                raise RuntimeError("cooling: particles were removed during the step; the cooling "
-                                   "bookkeeping cannot follow removals")
-        # Conversions (gas -> star) keep the particle number, so check the types every step.
-        still = np.asarray(engine.type)[act] == 0
-        if not np.all(still):
-            act, C_new, m_e, dt_old = act[still], C_new[still], m_e[still], dt_old[still]
-        if not np.array_equal(_active_gas(engine), act):
+        cooled_ids, C_all, m_e_all, dt_all = pending
+        # The active gas now: the particles the hook cooled, less those a module converted
+        # (gas -> star) or removed in the step, which drop out of the bookkeeping.
+        act = _active_gas(engine)
+        ids = np.asarray(engine.ids, dtype=np.uint64)[act]
+        k = np.minimum(np.searchsorted(cooled_ids, ids), max(len(cooled_ids) - 1, 0))
+        if len(ids) and (len(cooled_ids) == 0 or np.any(cooled_ids[k] != ids)):
             raise RuntimeError("CoolingHook.after_step: the active particles differ from those "
                                "the hook cooled (call it right after engine.step(hook))")
+        C_new, m_e, dt_old = C_all[k], m_e_all[k], dt_all[k]
         A = np.asarray(engine.entropy)[act]
         D = np.asarray(engine.dAdt)[act]
         dt_new = np.exp2(np.asarray(engine.timebin)[act].astype(float)) * float(engine.dt_tick)
@@ -425,7 +427,8 @@ class CoolingHook(SubgridModule):
         A_mid_f, E_mid_f = self._field(_MID_A), self._field(_E_MID)
         # What conserved() shows for these particles until they are drifted: the prediction of
         # the step that just ended (the engine does not refresh u after the kicks).
-        self._last = (act, E_mid_f[act] + m_e * self._predicted(act, t))
+        # (with the IDs of those rows: a repartition between steps moves them)
+        self._last = (act, ids, E_mid_f[act] + m_e * self._predicted(act, t))
         A_mid = np.maximum(A + 0.5 * dt_new * D, 0.5 * A)     # the engine's opening kick
         # Entropy change given to cooling from the last mid-step to this one: C times the
         # interval, less what the kicks' floor (A >= A/2 per half-kick) withheld.
@@ -460,7 +463,9 @@ class CoolingHook(SubgridModule):
         m_e = np.where(gas, np.asarray(engine.mass) * rho ** gm1 / gm1, 0.0)
         E = np.where(gas, self._field(_E_MID) + m_e * self._predicted(slice(None), float(engine.time)), 0.0)
         if self._last is not None and len(self._last[0]) and self._last[0].max() < len(E):
-            E[self._last[0]] = self._last[1]
+            rows, ids, values = self._last
+            if np.array_equal(np.asarray(engine.ids, dtype=np.uint64)[rows], ids):
+                E[rows] = values
         return -float(np.sum(E))
 
 

@@ -206,21 +206,22 @@ class DistributedSimulation(Simulation):
     def _why_not_across_domains(module) -> str | None:
         """None if the subgrid module runs across domains, else what keeps it on one rank.
 
-        Across domains: the PM half of TreePM (its mesh summed over the ranks), cooling in
-        comoving runs (the engine's C++ module, per particle on each rank's active gas; the
-        radiated energy summed in the statistics), Springel & Hernquist (2003) star formation
+        Across domains: the PM half of TreePM (its mesh summed over the ranks), cooling
+        (comoving: the engine's C++ module, per particle on each rank's active gas; otherwise
+        the Python hook, whose state is in module fields; the radiated energy summed in the
+        statistics), Springel & Hernquist (2003) star formation
         (per particle; stochastic draws keyed by particle ID, spawned IDs from per-rank streams)
         the maximum-temperature tracking (per particle), enrichment (the star-to-gas returns
         moved over all ranks where the serial module moves them, pesph.parallel.enrichment) and
         the winds (galaxy masses from a FoF over all ranks, the launched particles woken
-        collectively) and the accretion tracking (its galaxy find over all ranks). The others
-        (cooling outside comoving runs) keep per-rank bookkeeping."""
+        collectively) and the accretion tracking (its galaxy find over all ranks). A module
+        without a rule here (one a user registers) is refused."""
         if module.name == "long_range_gravity":
             return None
         if module.name == "cooling":
-            if not hasattr(module, "cpp_params") or module.reference:
-                return ("cooling outside comoving runs (or in the Python reference mode) keeps "
-                        "mid-step bookkeeping by particle row")
+            # comoving: per particle (C++ module, or the Python reference); otherwise the
+            # mid-step energy bookkeeping is in module fields (they migrate) and the step's
+            # pending rates are kept by particle ID across the removal of the ghosts
             return None
         if module.name in ("enrichment", "star_formation", "winds"):
             # star formation: per particle on each rank's active gas; the draws hash (seed, ID,
