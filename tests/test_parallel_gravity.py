@@ -323,6 +323,10 @@ def test_ezw_winds_and_accretion_tracking_across_domains_agree_with_serial(tmp_p
     x, y = ref[("PartType0", "AccretionTime")], got[("PartType0", "AccretionTime")]
     assert np.abs(y - x).max() <= 1e-12 * np.abs(x).max()
     np.testing.assert_allclose(b["wind_mass_launched"], a["wind_mass_launched"], rtol=1e-9)
+    # one galaxy find per due step, shared by the winds and the tracking, as on one rank
+    finds = json.loads((tmp_path / "serial" / "timings_summary.json").read_text())["galaxy_finds"]
+    per_rank = json.loads((tmp_path / "r2" / "timings_summary.json").read_text())["per_rank"]
+    assert finds > 0 and [r["galaxy_finds"] for r in per_rank] == [finds, finds]
 
 
 @pytest.mark.parametrize("ranks", [2, 3])

@@ -1022,8 +1022,13 @@ class Simulation:
             # engine holds now, by owner (particle arrays, module fields, tree, scratch).
             "peak_rss_bytes": _peak_rss_bytes(),
             "engine_bytes_by_owner": {k: int(v) for k, v in self.engine.memory_breakdown().items()},
+            # on-the-fly FoF finds (the winds' and the accretion tracking's, shared per step)
+            "galaxy_finds": self._galaxy_finds(),
         }
         return summary
+
+    def _galaxy_finds(self) -> int:
+        return int(self.engine.fof_finds)
 
 
 def format_summary(summary: dict) -> str:

@@ -40,5 +40,13 @@ link = serial.linking_length
 every = friends_of_friends(pos, L, linking_length=link, mass=mass, min_members=1)
 gm = group_masses(comm, pos[mine], ids[mine], mass[mine], L, link)
 np.testing.assert_allclose(gm, every.mass[every.group_id[mine]], rtol=1e-13)
+# two sums from one find (the galaxy find the winds and the tracking share): the total mass and
+# the mass of a subset (every third particle, as the baryons among all types)
+sub = np.where(np.arange(n) % 3 == 0, mass, 0.0)
+two = group_masses(comm, pos[mine], ids[mine], np.stack([mass, sub], 1)[mine], L, link)
+assert two.shape == (len(mine), 2)
+np.testing.assert_array_equal(two[:, 0], gm)
+sub_sums = np.bincount(every.group_id, weights=sub, minlength=len(every.mass))
+np.testing.assert_allclose(two[:, 1], sub_sums[every.group_id[mine]], rtol=1e-13, atol=1e-300)
 if rank == 0:
     print(f"fof ok: {len(cat)} groups on {size} ranks")

@@ -178,31 +178,39 @@ def group_masses(comm, pos, ids, mass, box_size: float | None, linking_length: f
     over all ranks, a lone particle its own mass: the ``group_mass`` of the serial
     ``Engine.friends_of_friends`` (cpp/src/subgrid/fof.cpp), for the on-the-fly galaxy masses of
     the winds (Huang et al. 2019 eq. 26) across domains. Only the sums travel: no catalogue.
-    Collective; ``ids`` unique over the ranks; linking length in the units of ``pos``."""
+    Collective; ``ids`` unique over the ranks; linking length in the units of ``pos``.
+    ``mass`` of shape (n, k) gives k sums per particle from one find (e.g. the total and the
+    baryonic mass of each group), shape (n, k)."""
     rank = 0 if is_serial(comm) else comm.Get_rank()
     size = 1 if is_serial(comm) else comm.Get_size()
     pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
     n_local = len(pos)
-    m = np.asarray(mass, dtype=np.float64)
+    shape = np.shape(mass)
+    m = np.asarray(mass, dtype=np.float64).reshape(n_local, -1)
     mine, label, _, comp, _, n_own = _linked(comm, pos, np.asarray(ids, dtype=np.uint64), m,
                                              np.zeros((n_local, 3)), box_size, linking_length)
     keys, inv = np.unique(label[comp[:n_own]], return_inverse=True)
-    part = np.bincount(inv, weights=mine["m"], minlength=len(keys))
+
+    def sums(index, weights, n):  # per column, in particle order (as the serial find sums)
+        return np.stack([np.bincount(index, weights=weights[:, c], minlength=n)
+                         for c in range(m.shape[1])], axis=1)
+
+    part = sums(inv, mine["m"], len(keys))
     # each label's partial sums to rank label % size, the totals back to the senders
     got = alltoallv(comm, {"label": keys, "mass": part,
                            "from": np.full(len(keys), rank, dtype=np.int64)},
                     (keys % np.uint64(size)).astype(np.int64), purpose="fof")
     k2, inv2 = np.unique(got["label"], return_inverse=True)
-    total = np.bincount(inv2, weights=got["mass"], minlength=len(k2))
+    total = sums(inv2, got["mass"], len(k2))
     back = alltoallv(comm, {"label": got["label"], "mass": total[inv2]}, got["from"],
                      purpose="fof")
     o = np.argsort(back["label"])
     of_key = back["mass"][o][np.searchsorted(back["label"][o], keys)] if len(keys) else part
     home = alltoallv(comm, {"gm": of_key[inv], "idx": mine["origin"][:, 1]},
                      mine["origin"][:, 0], purpose="fof")
-    out = np.empty(n_local)
+    out = np.empty((n_local, m.shape[1]))
     out[home["idx"]] = home["gm"]
-    return out
+    return out.reshape(shape)
 
 
 def _lower_labels(label, ref, comp, own_order, own_ids, back) -> int:

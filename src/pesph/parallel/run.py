@@ -260,19 +260,14 @@ class DistributedSimulation(Simulation):
                 # calls in its after_step (on the current domains: they change with repartitions)
                 self.step_exchange.enrichment = (int(m.section.n_ngb), self.config.Kernel.name)
             if m.name == "winds":
-                m.across_domains = self._galaxy_masses(float(m.linking_length))
+                # the step's shared galaxy find (with the accretion tracking's)
+                link = float(m.linking_length)
+                m.across_domains = lambda e, link=link: self.step_exchange.galaxy_masses(e, link)
             if m.name == "tracking" and m.accretion:
                 # the C++ module's own linking length (a restarted run keeps the file's)
                 diag = engine.module_diagnostics()["tracking"]
                 self.step_exchange.galaxy_link = float(diag["link"])
         self._spawn_ids_across_ranks(engine, keep_id_streams)
-
-    def _galaxy_masses(self, link: float):
-        """The winds' on-the-fly FoF group masses over all ranks (comoving linking length)."""
-        from pesph.parallel.fof import group_masses
-
-        return lambda pos, ids, mass: group_masses(self.comm, pos, ids, mass, self._cubic_box(),
-                                                   link)
 
     def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
         """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over
@@ -605,6 +600,12 @@ class DistributedSimulation(Simulation):
                      int(counts.min()), int(counts.max()))
 
     # ------------------------------------------------------------------ end of run
+    def _galaxy_finds(self) -> int:
+        """Galaxy finds of the run: those over all ranks (one per due step, shared by the
+        winds and the tracking) plus any the engine ran before the domains were made."""
+        shared = self.step_exchange.galaxy_finds if self.step_exchange else 0
+        return int(self.engine.fof_finds) + int(shared)
+
     def _summary(self, totals, steps, updates, status) -> dict:
         summary = self._summary_data(totals, steps, updates, status)
         mine = {"rank": self.rank, "n_particles": summary["n_particles"],
@@ -613,7 +614,8 @@ class DistributedSimulation(Simulation):
                 "exchange_seconds_by_stage": dict(self.step_exchange.stage_seconds)
                 if self.step_exchange else {},
                 "bytes_sent": int(sum(TRAFFIC.values())),
-                "migrated_in_steps": int(self.step_exchange.n_migrated) if self.step_exchange else 0}
+                "migrated_in_steps": int(self.step_exchange.n_migrated) if self.step_exchange else 0,
+                "galaxy_finds": self._galaxy_finds()}
         per_rank = self.comm.allgather(mine) if self.size > 1 else [mine]
         summary["ranks"] = self.size
         summary["per_rank"] = per_rank

@@ -94,6 +94,9 @@ class DomainStep:
         #: comoving FoF linking length of the tracking module's galaxy find (its stage
         #: galaxy_baryons; set by pesph.parallel.run)
         self.galaxy_link = None
+        #: the step's galaxy find (galaxy_masses): its key, own rows and the two group masses
+        self._galaxy_find = None
+        self.galaxy_finds = 0
 
     # -- collective helpers
     def _min(self, value: int) -> int:
@@ -285,21 +288,33 @@ class DomainStep:
             src[where] = 1
         return 0
 
-    def _galaxy_baryons(self) -> int:
-        """The accretion tracking's galaxy find: each own particle's GalaxyBaryonMass = the gas +
-        star mass of its friends-of-friends group (every type linked) over all ranks."""
+    def galaxy_masses(self, e, link: float):
+        """The step's galaxy find over all ranks for one linking length (comoving), shared by
+        the winds and the accretion tracking as ``Engine::shared_fof`` is on one rank: the own
+        rows, and per own row the total mass and the gas + star mass of its friends-of-friends
+        group (every type linked; pesph.parallel.fof.group_masses, one find for both)."""
         from pesph.parallel.fof import group_masses
 
+        key = (int(e.step_count), int(e.ti_current), float(link), int(e.n))
+        if self._galaxy_find is None or self._galaxy_find[0] != key:
+            own = np.flatnonzero(np.asarray(e.ghost) == 0)
+            typ = np.asarray(e.type)[own]
+            m = np.asarray(e.mass)[own]
+            both = np.stack([m, np.where((typ == 0) | (typ == 4), m, 0.0)], axis=1)
+            g = group_masses(self.comm, np.asarray(e.pos)[own], np.asarray(e.ids)[own], both,
+                             self.box, float(link))
+            self._galaxy_find = (key, own, g[:, 0], g[:, 1])
+            self.galaxy_finds += 1
+        return self._galaxy_find[1:]
+
+    def _galaxy_baryons(self) -> int:
+        """The accretion tracking's galaxy find: each own particle's GalaxyBaryonMass = the gas +
+        star mass of its friends-of-friends group over all ranks (the step's shared find)."""
         if self.galaxy_link is None:
             raise RuntimeError("the tracking module asked for galaxy masses across domains, but "
                                "no linking length is set (DomainStep.galaxy_link)")
-        e = self.engine
-        own = np.flatnonzero(np.asarray(e.ghost) == 0)
-        typ = np.asarray(e.type)[own]
-        m = np.where((typ == 0) | (typ == 4), np.asarray(e.mass)[own], 0.0)
-        e.field("GalaxyBaryonMass")[own] = group_masses(
-            self.comm, np.asarray(e.pos)[own], np.asarray(e.ids)[own], m, self.box,
-            self.galaxy_link)
+        own, _, baryons = self.galaxy_masses(self.engine, self.galaxy_link)
+        self.engine.field("GalaxyBaryonMass")[own] = baryons
         return 0
 
     def _wake_near(self) -> int:

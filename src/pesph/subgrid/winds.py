@@ -253,8 +253,8 @@ class WindsModule(SubgridModule):
         accretion shares)."""
         return bool(engine.fof_due(self.section.fof_interval))
 
-    #: in a run across domains, a callable(pos, ids, mass) -> the FoF group mass of each of
-    #: this rank's particles over all ranks (set by pesph.parallel.run)
+    #: in a run across domains, a callable(engine) -> (own rows, the FoF group mass of each
+    #: over all ranks, ...): the step's shared galaxy find (set by pesph.parallel.run)
     across_domains = None
 
     def find_galaxies(self, engine) -> None:
@@ -262,10 +262,8 @@ class WindsModule(SubgridModule):
         step's shared find, which the tracking module's accretion may have run already."""
         if self.across_domains is not None and engine.distributed:
             # over all ranks (pesph.parallel.fof.group_masses); ghosts do not launch winds
-            own = np.flatnonzero(np.asarray(engine.ghost) == 0)
-            engine.field("GalaxyMass")[own] = self.across_domains(
-                np.asarray(engine.pos)[own], np.asarray(engine.ids)[own],
-                np.asarray(engine.mass)[own])
+            own, group_mass = self.across_domains(engine)[:2]
+            engine.field("GalaxyMass")[own] = group_mass
         else:
             _, group_mass = engine.friends_of_friends(self.linking_length, shared=True)
             engine.field("GalaxyMass")[:] = group_mass
