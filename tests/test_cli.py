@@ -180,3 +180,20 @@ def test_no_command_prints_help(capsys):
 def test_console_entry_point_declared():
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
     assert 'pesph = "pesph.cli:main"' in text
+
+
+def test_a_hydrodynamics_run_does_not_load_scipy(tmp_path):
+    """`pesph run` of a problem without a PM or cosmology keeps SciPy out of the process: its
+    integrate/fft/spatial submodules hold ~50 MB resident (docs/performance.md, "SciPy on
+    demand"), 50 B/particle at 10^6. The packages that every run loads (pesph.cosmology for its
+    PM module, pesph.ics for the CLI) export their names on first use."""
+    blast_ic(tmp_path / "ic.hdf5", n_side=6)
+    p = params_file(tmp_path, "ic.hdf5", TimeIntegration={"time_end": 0.002})
+    code = ("import sys; from pesph.cli import main; "
+            f"rc = main(['-q', 'run', {str(p)!r}, '-o', {str(tmp_path / 'out')!r}]); "
+            "loaded = sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'); "
+            "print('scipy modules:', loaded); sys.exit(rc or (1 if loaded else 0))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": SRC}, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+    assert (tmp_path / "out" / "statistics.csv").exists()

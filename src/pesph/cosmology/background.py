@@ -18,7 +18,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import integrate
 
 from pesph import units
 from pesph.config.sections import Cosmology as _CosmologySection
@@ -111,6 +110,8 @@ class Cosmology:
 
         Near a = 0 the integrand behaves as a^(3/2) Omega_m^(-3/2) (matter era), integrable.
         """
+        from scipy import integrate  # on first use (pesph._lazy: the resident set of every run)
+
         a = np.atleast_1d(np.asarray(a, dtype=float))
         f = lambda x: 1.0 / (x * self.E(x)) ** 3  # noqa: E731
         out = np.array([integrate.quad(f, 0.0, ai, epsabs=0.0, epsrel=1e-11, limit=200)[0] for ai in a])
@@ -184,6 +185,8 @@ class Cosmology:
         f1i = self.growth_rate(a_ini)
         y0 = [d1i, f1i * d1i, -3.0 / 7.0 * d1i**2, -6.0 / 7.0 * d1i**2 * f1i]
         grid = np.log(np.sort(np.unique(a_arr.ravel())))
+        from scipy import integrate
+
         sol = integrate.solve_ivp(rhs, (math.log(a_ini), max(grid[-1], 0.0)), y0, t_eval=grid,
                                   rtol=1e-10, atol=1e-14, method="DOP853")
         d2 = np.interp(np.log(a_arr.ravel()), grid, sol.y[2]) / norm**2
@@ -196,6 +199,8 @@ class Cosmology:
     # ----------------------------------------------------------------- times
     def cosmic_time(self, a, h_scaled: bool = True):
         """Cosmic time t(a) = int_0^a da'/(a' H(a')) in internal time units (kpc/h / (km/s))."""
+        from scipy import integrate
+
         a = np.atleast_1d(np.asarray(a, dtype=float))
         f = lambda x: 1.0 / (x * self.E(x))  # noqa: E731
         t = np.array([integrate.quad(f, 0.0, ai, epsrel=1e-11, limit=200)[0] for ai in a])

@@ -20,8 +20,6 @@ import numpy as np
 
 from pesph.subgrid import RunSetup, SubgridModule, register
 
-from .pm import PMSolver
-
 log = logging.getLogger("pesph")
 
 
@@ -51,6 +49,8 @@ class LongRangeGravity(SubgridModule):
 
     def __init__(self, n_mesh: int, box_size: float, G: float, r_split_cells: float = 1.25,
                  workers: int = 1):
+        from .pm import PMSolver  # SciPy's FFT only in runs with a PM
+
         self.solver = PMSolver(n_mesh, box_size, G=G, r_s_cells=r_split_cells, workers=max(1, workers))
         self.r_split = self.solver.r_s
         self.calls = 0

@@ -5,10 +5,15 @@
 particle arrangements and :mod:`pesph.ics.units` the internal units.
 """
 
-from pesph.ics.generators import (GENERATORS, make_blob, make_gresho, make_ics,
-                                  make_kelvin_helmholtz, make_sedov, make_sod)
-from pesph.ics.glass import make_glass, relax_glass
-from pesph.ics.lattice import cubic_lattice, fcc_lattice
+from pesph._lazy import lazy_exports
+
+# Imported on first use: the CLI loads this package for its subcommands, and the glass maker's
+# scipy.spatial would otherwise sit in the resident set of every run.
+__getattr__ = lazy_exports(__name__, {
+    **{k: "generators" for k in ("GENERATORS", "make_blob", "make_gresho", "make_ics",
+                                 "make_kelvin_helmholtz", "make_sedov", "make_sod")},
+    "make_glass": "glass", "relax_glass": "glass",
+    "cubic_lattice": "lattice", "fcc_lattice": "lattice"})
 
 __all__ = ["GENERATORS", "cubic_lattice", "fcc_lattice", "make_blob", "make_glass",
            "make_gresho", "make_ics", "make_kelvin_helmholtz", "make_sedov", "make_sod",
