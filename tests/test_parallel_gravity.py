@@ -107,18 +107,23 @@ def box(tmp_path_factory):
     run_ok(None, "run", p, "-o", d / "serial")
     proc = run_ok(2, "run", p, "-o", d / "r2")
     assert "2 domains on the Morton curve" in proc.stderr and "TreePM" in proc.stderr
+    assert "TreePM mesh: 16^3 in x-slabs of 8-8 planes over 2 ranks" in proc.stderr
     return d
 
 
 def test_treepm_on_2_and_3_ranks_agrees_with_serial(box, tmp_path):
     """Gas and dark matter after 64 steps (every particle active, 2 PM steps) on 2 ranks, and on
     3 ranks repartitioned every 4 steps, agree with the serial run to round-off; mass and
-    momentum as the serial run's."""
+    momentum as the serial run's. The PM mesh is cut in x-slabs (pesph.parallel.pm_slabs); on 2
+    ranks also whole on every rank, summed over the ranks (Parallel.pm_mesh: whole)."""
     q = box_params(box, "exact3.yml", EXACT,
                    Parallel={"imbalance_threshold": 1.0, "check_every_n_steps": 4})
     proc = run_ok(3, "run", q, "-o", tmp_path / "r3")
-    assert "repartitioned" in proc.stderr
-    for d in (box / "r2", tmp_path / "r3"):
+    assert "repartitioned" in proc.stderr and "x-slabs of 5-6 planes over 3 ranks" in proc.stderr
+    w = box_params(box, "whole.yml", EXACT, Parallel={"pm_mesh": "whole"})
+    proc = run_ok(2, "run", w, "-o", tmp_path / "whole")
+    assert "x-slabs" not in proc.stderr
+    for d in (box / "r2", tmp_path / "r3", tmp_path / "whole"):
         assert_close(box / "serial", d)
         ref = np.genfromtxt(box / "serial" / "statistics.csv", delimiter=",", names=True)
         got = np.genfromtxt(d / "statistics.csv", delimiter=",", names=True)

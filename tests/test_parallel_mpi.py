@@ -173,3 +173,13 @@ def test_pesph_across_three_domains_agrees_with_serial(tmp_path):
 @pytest.mark.parametrize("ranks,n", [(2, 16), (3, 17)])
 def test_slab_fft_and_pm_potential_equal_the_serial_transform(ranks, n):
     assert "fft ok" in run_mpi(ranks, "slab_fft.py", n)
+
+
+@pytest.mark.parametrize("ranks,n", [(2, 16), (3, 16), (4, 8)])
+def test_slab_pm_accelerations_equal_the_serial_solver(ranks, n):
+    """The long-range force on x-slabs (pesph.parallel.pm_slabs: particles to the owners of their
+    CIC planes, slab FFT, fd4 with ghost planes, partial interpolations back) equals the serial
+    PMSolver's on the whole mesh to 1e-12 of the largest (round-off: 1e-15 measured), for
+    clustered particles shared at random, particles on slab edges and the periodic wrap, and
+    slabs of two planes (8^3 on 4 ranks)."""
+    assert "pm slabs ok" in run_mpi(ranks, "pm_slabs.py", n)

@@ -174,6 +174,7 @@ class PMSolver:
         self.cell = self.L / self.n
         self.r_s = (r_s_cells or 0.0) * self.cell
         self.gradient, self.workers, self.mesh = gradient, int(workers), mesh
+        self.deconvolve = bool(deconvolve)
         #: seconds spent in each stage of :meth:`accelerations`, cumulative (benchmarks): CIC assignment,
         #: forward + inverse FFT of the potential, Green's function product, gradient (fd4, or the
         #: three inverse FFTs of "ik"), CIC interpolation

@@ -254,7 +254,7 @@ class DistributedSimulation(Simulation):
         over all ranks, and spawned particles take IDs from per-rank streams."""
         for m in self.modules:
             if m.name == "long_range_gravity" and self.size > 1:
-                m.mesh_sum = self._mesh_sum
+                self._pm_across_domains(m)
             if m.name == "enrichment":
                 # the star-to-gas returns over all ranks, at the exchange stage the C++ module
                 # calls in its after_step (on the current domains: they change with repartitions)
@@ -268,6 +268,23 @@ class DistributedSimulation(Simulation):
                 diag = engine.module_diagnostics()["tracking"]
                 self.step_exchange.galaxy_link = float(diag["link"])
         self._spawn_ids_across_ranks(engine, keep_id_streams)
+
+    def _pm_across_domains(self, module) -> None:
+        """The PM on x-slabs of the mesh (Parallel.pm_mesh: slabs, when every rank gets the two
+        planes the gradient needs), else the whole mesh on every rank, summed over the ranks."""
+        from pesph.parallel.pm_slabs import SlabPM, slabs_possible
+
+        n = module.solver.n
+        if self.config.Parallel.pm_mesh == "slabs" and module.solver.gradient == "fd4":
+            if slabs_possible(n, self.size):
+                module.slabs = SlabPM(self.comm, module.solver)
+                log.info("TreePM mesh: %d^3 in x-slabs of %d-%d planes over %d ranks", n,
+                         n // self.size, -(-n // self.size), self.size)
+                return
+            log.warning("%s: a %d^3 PM mesh has fewer than 2 planes per rank on %d ranks; every "
+                        "rank holds the whole mesh (Parallel.pm_mesh: whole)", self.config.source,
+                        n, self.size)
+        module.mesh_sum = self._mesh_sum
 
     def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
         """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over
