@@ -1,7 +1,7 @@
 """pesph.parallel under mpiexec with 1-3 ranks (oversubscribed on CI's two cores): distributed FoF
 identical to serial FoF, particle migration with module fields, multi-file snapshots read by yt and
 pynbody, IC shares, `pesph run` under mpiexec (the driver's own tests: test_parallel_driver.py), the distributed hydro step with the limiter against
-the serial engine, the slab FFT. Skipped without mpi4py and mpiexec."""
+the serial engine, the slab FFT and the slab PM. Skipped without mpi4py and mpiexec."""
 
 import pytest
 
