@@ -884,8 +884,8 @@ class Simulation:
             half = 0.4999 * min(self._box)
             if half < cap:
                 cap, why = half, f"half the periodic box ({half:g})"
-        if not math.isfinite(cap):
-            return
+        if not math.isfinite(cap) or float(np.max(eng.h, initial=0.0)) < cap * (1.0 - 1e-9):
+            return  # (one reduction: the usual case, in every statistics row)
         gas = np.asarray(eng.type) == 0
         h = np.asarray(eng.h)[gas]
         at_cap = h >= cap * (1.0 - 1e-9)
@@ -899,9 +899,12 @@ class Simulation:
                         float(n_eff.min()), float(n_eff.max()), cfg.Kernel.n_ngb)
 
     def _write_stat_row(self, stats) -> None:
-        if self._checked:
-            self._scan(True)  # all particles, before their sums go into the row
         row = self._stat_row()
+        if self._checked and not np.all(np.isfinite(np.asarray(row, dtype=float))):
+            # a non-finite sum: name the particle (a scan of every particle; each step's own
+            # scan already checked the particles it kicked, so the sums are finite otherwise,
+            # and a full scan per row would cost more than the row in deep time-step hierarchies)
+            self._scan(True)
         self._write_csv_row(stats, "statistics.csv", "statistics file", row)
         self._check_h_cap()
 
