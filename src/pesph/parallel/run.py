@@ -206,7 +206,7 @@ class DistributedSimulation(Simulation):
     def _why_not_across_domains(module) -> str | None:
         """None if the subgrid module runs across domains, else what keeps it on one rank.
 
-        Across domains: the PM half of TreePM (its mesh summed over the ranks), cooling
+        Across domains: the PM half of TreePM (its mesh in x-slabs, or summed), cooling
         (comoving: the engine's C++ module, per particle on each rank's active gas; otherwise
         the Python hook, whose state is in module fields; the radiated energy summed in the
         statistics), Springel & Hernquist (2003) star formation
@@ -249,9 +249,9 @@ class DistributedSimulation(Simulation):
 
     def _modules_across_domains(self, engine, keep_id_streams: bool = False) -> None:
         """Once the engine holds only this rank's domain (not before: the initial state is
-        computed on every particle, on every rank, as the serial run does), the PM sums its
-        density mesh over the ranks, the enrichment returns and the winds' galaxy masses go
-        over all ranks, and spawned particles take IDs from per-rank streams."""
+        computed on every particle, on every rank, as the serial run does), the PM works on
+        x-slabs of its mesh, the enrichment returns and the galaxy finds go over all ranks,
+        and spawned particles take IDs from per-rank streams."""
         for m in self.modules:
             if m.name == "long_range_gravity" and self.size > 1:
                 self._pm_across_domains(m)
