@@ -331,3 +331,12 @@ def test_run_driver_on_one_rank_without_mpi_matches_serial_and_restarts_from_its
     assert empty["n"] == 0 and len(empty["pos"]) == 0
     assert rset.files_of_rank(2, 1, 3) == [1] and rset.files_of_rank(2, 2, 3) == [] \
         and rset.files_of_rank(5, 1, 2) == [3, 4]
+
+
+def test_slab_pm_needs_two_mesh_planes_per_rank():
+    """The slab PM's fd4 gradient reaches two planes into each neighbouring slab, so every rank
+    needs two planes; otherwise the run falls back to the whole, summed mesh."""
+    from pesph.parallel.pm_slabs import slabs_possible
+
+    assert slabs_possible(16, 3) and slabs_possible(8, 4) and slabs_possible(64, 32)
+    assert not slabs_possible(8, 5) and not slabs_possible(64, 33)
