@@ -123,7 +123,7 @@ Parallel:                     # Runs on several MPI ranks (``mpiexec -n N pesph 
   memory_cap: 1.5             # no domain holds more than this many times the mean particle number, whatever the work balance (>= 1)
   halo_margin: 1.5            # ghosts are imported within this many times the largest predicted kernel support H of a domain's active gas (>= 1)
   num_files_per_snapshot: null # files per snapshot (GADGET's NumFilesPerSnapshot, snapshot_NNNN.K.hdf5); null: one per rank; 1: a single file (>= 1)
-  pm_mesh: slabs              # the TreePM mesh across ranks: slabs (each rank holds 1/N of it, pesph.parallel.pm_slabs) or whole (every rank holds the whole mesh, summed over the ranks); slabs need at least 2 mesh planes per rank, else the whole mesh is used
+  pm_mesh: auto               # the TreePM mesh across ranks: slabs (each rank holds 1/N of it, pesph.parallel.pm_slabs), whole (every rank holds the whole mesh, summed over the ranks: faster for small meshes) or auto (slabs once the whole mesh would take more than 2 GiB per rank, n > 340); slabs need at least 2 mesh planes per rank, else the whole mesh is used
 
 Runtime:                      # Execution settings.
   threads: 0                  # OpenMP threads; 0 for the OpenMP default (the CLI --threads overrides it) (>= 0)

@@ -340,3 +340,12 @@ def test_slab_pm_needs_two_mesh_planes_per_rank():
 
     assert slabs_possible(16, 3) and slabs_possible(8, 4) and slabs_possible(64, 32)
     assert not slabs_possible(8, 5) and not slabs_possible(64, 33)
+
+
+def test_slab_pm_by_default_once_the_whole_mesh_is_large():
+    """Parallel.pm_mesh auto: the whole mesh (faster) while it takes at most 2 GiB per rank
+    (~52 bytes a cell: 256^3 is 0.8 GiB), slabs beyond (512^3 would be 6.5 GiB per rank)."""
+    from pesph.parallel.pm_slabs import slabs_wanted
+
+    assert not slabs_wanted("auto", 256) and slabs_wanted("auto", 512)
+    assert slabs_wanted("slabs", 16) and not slabs_wanted("whole", 1024)

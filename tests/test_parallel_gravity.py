@@ -40,7 +40,8 @@ def box_params(d: Path, name: str, gravity=None, **sections) -> Path:
                             "h": 0.7},
               "Snapshots": {"redshifts": [29.0, 19.0]},
               "Statistics": {"every_n_steps": 1},
-              "Restarts": {"every_wall_minutes": 0}}
+              "Restarts": {"every_wall_minutes": 0},
+              "Parallel": {"pm_mesh": "slabs"}}  # (auto would keep the whole 16^3 mesh)
     for k, v in sections.items():
         params.setdefault(k, {}).update(v)
     path = d / name

@@ -343,11 +343,13 @@ class Parallel:
     num_files_per_snapshot: int | None = param(None, "files per snapshot (GADGET's "
                                                      "NumFilesPerSnapshot, snapshot_NNNN.K.hdf5); "
                                                      "null: one per rank; 1: a single file", ge=1)
-    pm_mesh: str = param("slabs", "the TreePM mesh across ranks: slabs (each rank holds 1/N of "
-                                  "it, pesph.parallel.pm_slabs) or whole (every rank holds the "
-                                  "whole mesh, summed over the ranks); slabs need at least 2 "
-                                  "mesh planes per rank, else the whole mesh is used",
-                         choices=("slabs", "whole"))
+    pm_mesh: str = param("auto", "the TreePM mesh across ranks: slabs (each rank holds 1/N of "
+                                 "it, pesph.parallel.pm_slabs), whole (every rank holds the "
+                                 "whole mesh, summed over the ranks: faster for small meshes) "
+                                 "or auto (slabs once the whole mesh would take more than 2 GiB "
+                                 "per rank, n > 340); slabs need at least 2 mesh planes per "
+                                 "rank, else the whole mesh is used",
+                         choices=("auto", "slabs", "whole"))
 
 
 @dataclass

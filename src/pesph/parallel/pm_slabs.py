@@ -34,6 +34,16 @@ from pesph.parallel.exchange import alltoallv
 from pesph.parallel.fft import SlabFFT, slab_range
 
 
+#: Parallel.pm_mesh auto: slabs once the whole mesh with its transforms and the accelerations
+#: (~52 bytes a cell) would take more than this per rank
+WHOLE_MESH_LIMIT_BYTES = 2 * 2**30
+
+
+def slabs_wanted(choice: str, n_mesh: int) -> bool:
+    """Whether ``Parallel.pm_mesh`` asks for slabs for an n_mesh^3 mesh."""
+    return choice == "slabs" or (choice == "auto" and 52 * n_mesh**3 > WHOLE_MESH_LIMIT_BYTES)
+
+
 def slabs_possible(n_mesh: int, size: int) -> bool:
     """Whether every rank's slab has the two planes the fourth-order gradient reaches across."""
     return all(b - a >= 2 for a, b in (slab_range(n_mesh, r, size) for r in range(size)))
@@ -108,9 +118,12 @@ class SlabPM:
         nx = self.fft.x1 - self.fft.x0
         size = nx * self.n * self.n
         rho = np.zeros(size)
+        # corners outside the slab add an exact 0 to cell 0 (no compression by a mask: it costs
+        # more than the whole sum)
         for idx, w in self._corners(pos):
             keep = idx >= 0
-            rho += np.bincount(idx[keep], weights=(w * mass)[keep], minlength=size)
+            rho += np.bincount(np.where(keep, idx, 0), weights=np.where(keep, w * mass, 0.0),
+                               minlength=size)
         return rho.reshape(nx, self.n, self.n) / self.cell**3
 
     def _gradient(self, phi) -> np.ndarray:
@@ -147,7 +160,7 @@ class SlabPM:
         out = np.zeros((len(pos), 3))
         for idx, w in self._corners(pos):
             keep = idx >= 0
-            out[keep] += flat[idx[keep]] * w[keep, None]
+            out += flat[np.where(keep, idx, 0)] * np.where(keep, w, 0.0)[:, None]
         return out
 
     # -- the force
@@ -165,10 +178,16 @@ class SlabPM:
         got = alltoallv(self.comm, {"pos": pos[rows], "m": mass[rows], "row": rows,
                                     "from": np.full(len(rows), self.rank, dtype=np.int64)},
                         dest, purpose="pm_slabs")
-        rho = self._assign(got["pos"], got["m"])
+        # in mesh order (x, y, z cell of the lower corner): the corner gathers and the
+        # bincounts then walk the slab nearly in order instead of at random
+        cell = np.floor(np.mod(got["pos"] / self.cell, n)).astype(np.int64) % n
+        order = np.argsort((cell[:, 0] * n + cell[:, 1]) * n + cell[:, 2], kind="stable")
+        p_sorted = got["pos"][order]
+        rho = self._assign(p_sorted, got["m"][order])
         phi = self.fft.inverse(self.fft.forward(rho) * self.green)
         del rho
-        part = self._interpolate(self._gradient(phi), got["pos"])
+        part = np.empty((len(order), 3))
+        part[order] = self._interpolate(self._gradient(phi), p_sorted)
         back = alltoallv(self.comm, {"acc": part, "row": got["row"]}, got["from"],
                          purpose="pm_slabs")
         out = np.zeros((len(pos), 3))

@@ -270,12 +270,14 @@ class DistributedSimulation(Simulation):
         self._spawn_ids_across_ranks(engine, keep_id_streams)
 
     def _pm_across_domains(self, module) -> None:
-        """The PM on x-slabs of the mesh (Parallel.pm_mesh: slabs, when every rank gets the two
-        planes the gradient needs), else the whole mesh on every rank, summed over the ranks."""
-        from pesph.parallel.pm_slabs import SlabPM, slabs_possible
+        """The PM on x-slabs of the mesh (Parallel.pm_mesh: slabs, or auto for a large mesh, when
+        every rank gets the two planes the gradient needs), else the whole mesh on every rank,
+        summed over the ranks (faster for small meshes: its assignment and interpolation are the
+        threaded C++ ones)."""
+        from pesph.parallel.pm_slabs import SlabPM, slabs_possible, slabs_wanted
 
         n = module.solver.n
-        if self.config.Parallel.pm_mesh == "slabs" and module.solver.gradient == "fd4":
+        if slabs_wanted(self.config.Parallel.pm_mesh, n) and module.solver.gradient == "fd4":
             if slabs_possible(n, self.size):
                 module.slabs = SlabPM(self.comm, module.solver)
                 log.info("TreePM mesh: %d^3 in x-slabs of %d-%d planes over %d ranks", n,
