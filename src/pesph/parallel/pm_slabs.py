@@ -195,4 +195,4 @@ class SlabPM:
         return out
 
 
-__all__ = ["SlabPM", "slabs_possible"]
+__all__ = ["SlabPM", "slabs_possible", "slabs_wanted"]
