@@ -70,27 +70,22 @@ class LongRangeGravity(SubgridModule):
     def after_forces(self, engine) -> None:
         self(engine)
 
-    #: In a run across domains (pesph.parallel.run): sums the density meshes of every rank in
-    #: place; each rank assigns its own particles, not its ghosts (copies of other ranks'
-    #: particles), and gets the force on its own. None on one rank.
-    mesh_sum = None
-    #: In a run across domains: the slab PM (pesph.parallel.pm_slabs.SlabPM), which replaces
-    #: the whole mesh (and mesh_sum) when set.
-    slabs = None
+    #: In a run across domains (pesph.parallel.run): a callable(pos, mass) -> the long-range
+    #: accelerations of this rank's own particles (not its ghosts, copies of other ranks'
+    #: particles) from every rank's: the slab PM (pesph.parallel.pm_slabs.SlabPM) or the whole
+    #: mesh summed over the ranks. None on one rank.
+    across_domains = None
 
     def _apply(self, engine) -> None:
         t0 = _time.perf_counter()
         pos, mass = np.asarray(engine.pos), np.asarray(engine.mass)
-        if self.mesh_sum is None and self.slabs is None:
+        if self.across_domains is None:
             acc = self.solver.accelerations(pos, mass)
         else:
             ghost = np.asarray(engine.ghost)
             own = np.flatnonzero(ghost == 0) if len(ghost) == len(pos) else np.arange(len(pos))
             acc = np.zeros((len(pos), 3))
-            if self.slabs is not None:
-                acc[own] = self.slabs.accelerations(pos[own], mass[own])
-            else:
-                acc[own] = self.solver.accelerations(pos[own], mass[own], mesh_sum=self.mesh_sum)
+            acc[own] = self.across_domains(pos[own], mass[own])
         engine.set_long_range_acc(np.ascontiguousarray(acc, dtype=np.float64))
         self.calls += 1
         self.seconds += _time.perf_counter() - t0

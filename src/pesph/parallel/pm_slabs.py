@@ -1,7 +1,7 @@
 """The long-range (PM) force of TreePM across domains on a mesh cut into x-slabs.
 
 The serial solver (:class:`pesph.cosmology.pm.PMSolver`) holds the whole n^3 mesh; summed over
-the ranks (``LongRangeGravity.mesh_sum``) every rank still holds it, ~52 n^3 bytes with the
+the ranks (``PMSolver.accelerations(..., mesh_sum=...)``) every rank still holds it, ~52 n^3 bytes with the
 transforms and the three acceleration components: 7 GB per rank for 512^3, more than a node has
 for the 1024^3 of a 2x288^3 box. Here rank r holds only the x-planes ``[r n / P, (r+1) n / P)``
 (:func:`pesph.parallel.fft.slab_range`) of every mesh, ~52 n^3 / P bytes:

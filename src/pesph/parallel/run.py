@@ -279,14 +279,15 @@ class DistributedSimulation(Simulation):
         n = module.solver.n
         if slabs_wanted(self.config.Parallel.pm_mesh, n) and module.solver.gradient == "fd4":
             if slabs_possible(n, self.size):
-                module.slabs = SlabPM(self.comm, module.solver)
+                module.across_domains = SlabPM(self.comm, module.solver).accelerations
                 log.info("TreePM mesh: %d^3 in x-slabs of %d-%d planes over %d ranks", n,
                          n // self.size, -(-n // self.size), self.size)
                 return
             log.warning("%s: a %d^3 PM mesh has fewer than 2 planes per rank on %d ranks; every "
                         "rank holds the whole mesh (Parallel.pm_mesh: whole)", self.config.source,
                         n, self.size)
-        module.mesh_sum = self._mesh_sum
+        module.across_domains = lambda pos, mass: module.solver.accelerations(
+            pos, mass, mesh_sum=self._mesh_sum)
 
     def _spawn_ids_across_ranks(self, e, keep: bool) -> None:
         """Rank r of P gives spawned particles the IDs base + r + k P (k = 0, 1, ...): unique over

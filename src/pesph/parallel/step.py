@@ -317,6 +317,12 @@ class DomainStep:
         self.engine.field("GalaxyBaryonMass")[own] = baryons
         return 0
 
+    def _owners_of_ghosts(self, ids) -> np.ndarray:
+        """The rank owning each of these ghost IDs (imported in this step)."""
+        if not len(ids):
+            return np.zeros(0, dtype=np.int64)
+        return self.ghost_owner[np.searchsorted(self.ghost_ids, ids)]
+
     def _wake_near(self) -> int:
         """Ghosts marked 2 by Engine.wake (PESPH: gas whose pressure sum holds a woken particle)
         are marked active at their owners."""
@@ -324,8 +330,7 @@ class DomainStep:
         act = np.asarray(e.active_flags)
         ghost = np.flatnonzero((np.asarray(e.ghost) != 0) & (act == 2))
         ids = np.asarray(e.ids)[ghost]
-        owner = self.ghost_owner[np.searchsorted(self.ghost_ids, ids)] if len(ids) else \
-            np.zeros(0, dtype=np.int64)
+        owner = self._owners_of_ghosts(ids)
         got = alltoallv(self.comm, {"ids": ids}, owner, purpose="wake")
         at = self._rows_by_id(got["ids"], ghosts=False)
         act[at[at >= 0]] = 1
@@ -340,8 +345,7 @@ class DomainStep:
         limit = np.asarray(e.limiter_limit)
         ghost = np.flatnonzero((np.asarray(e.ghost) != 0) & (limit < _NO_LIMIT))
         ids = np.asarray(e.ids)[ghost]
-        owner = self.ghost_owner[np.searchsorted(self.ghost_ids, ids)] if len(ids) else \
-            np.zeros(0, dtype=np.int64)
+        owner = self._owners_of_ghosts(ids)
         got = alltoallv(self.comm, {"ids": ids, "limit": limit[ghost].copy()}, owner,
                         purpose="limiter")
         limit[np.asarray(e.ghost) != 0] = _NO_LIMIT  # owners apply them
