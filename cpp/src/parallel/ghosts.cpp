@@ -45,14 +45,19 @@ void Engine::remove_ghosts() {
   if (!dpdt_.empty()) update_dpdt();
 }
 
+namespace {
+// One exchange call, its wall seconds (communication and the Python bookkeeping around it) added
+// to the engine's "exchange" timer.
+long long timed_exchange(Engine& e, int stage, long long value) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const long long r = e.exchange_call(stage, value);
+  e.diag.timers["exchange"] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+}  // namespace
+
 void Engine::density_across_domains(StepInfo& info) {
-  // Wall seconds in the exchanges (communication and the Python bookkeeping around it).
-  auto exchange = [this](int stage) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const long long r = exchange_(stage, 0);
-    diag.timers["exchange"] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return r;
-  };
+  auto exchange = [this](int stage) { return timed_exchange(*this, stage, 0); };
   exchange(import_ghosts);
   rebuild_tree(true);  // the ghosts join the tree
   density_phase(info);
@@ -82,12 +87,7 @@ void Engine::wake_across_domains(const std::vector<std::uint32_t>& idx) {
   //   4. the new steps and the limiter cascade (its own exchanges), ghosts removed.
   // The tree builds permute the rows: the woken particles are followed by ID, and the rows are
   // back in their order on return (the caller holds row indices).
-  auto exchange = [this](int stage, long long value) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const long long r = exchange_(stage, value);
-    diag.timers["exchange"] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return r;
-  };
+  auto exchange = [this](int stage, long long value) { return timed_exchange(*this, stage, value); };
   long long n_gas = 0;
   for (auto j : idx) n_gas += p.is_gas(j) ? 1 : 0;
   const long long n_all = exchange(wake_sum, (long long)idx.size());
